@@ -185,6 +185,29 @@ class _Deadline(ca.Callback):
 
 
 @dataclass
+class _SolverOutcome:
+    """What one call of the NLP solver gave, already checked."""
+
+    status: str
+    success: bool
+    iterations: int
+    moves: np.ndarray | None = None   # (n_c, n_inputs), finite
+    lam_x: np.ndarray | None = None   # multipliers for the next warm start
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return (text or type(exc).__name__)[:120]
+
+
+def _int_or_zero(value: Any) -> int:
+    try:
+        return int(value)
+    except (TypeError, ValueError, OverflowError):
+        return 0
+
+
+@dataclass
 class _Plan:
     """The last planned input sequence and how far into it we are."""
 
@@ -563,41 +586,70 @@ class ClusterMPC:
         start = time.perf_counter()
         if self._deadline is not None:
             self._deadline.deadline = start + self.max_time
-        # CasADi writes its warnings (NaN/Inf in an evaluation, failed multipliers, ...)
-        # to sys.stderr; they belong to this solve's outcome, not to the user's terminal
-        messages = io.StringIO()
-        try:
-            with contextlib.redirect_stderr(messages):
-                solution = self._solver(**args)
-            error: str | None = None
-        except RuntimeError as exc:  # e.g. a NaN in a function evaluation
-            solution, error = None, " ".join(str(exc).split())[:120]
+        outcome = self._call_solver(args)
         elapsed = time.perf_counter() - start
-        self.solver_messages = " ".join(messages.getvalue().split())[:500]
-        stats = self._solver.stats()
-        iterations = int(stats.get("iter_count", 0))
-        status = str(stats.get("return_status", "unknown")) if error is None else error
-        success = bool(stats.get("success", False)) and error is None
+        status, success = outcome.status, outcome.success
         if self.max_time is not None and (
                 status in ("User_Requested_Stop", "Maximum_WallTime_Exceeded")
                 or (success and elapsed > self.max_time)):
             success, status = False, "time_cap_exceeded"
-        if success:
-            moves = np.asarray(solution["x"]).reshape(self.n_c, self.n_inputs)
-            if not np.all(np.isfinite(moves)):
-                success, status = False, "non_finite_solution"
         if not success:
-            return self._fallback(z0, T, u_prev, status, iterations, elapsed)
-
-        moves = np.clip(moves, self.u_min, self.u_max)
-        self._lam_x = np.asarray(solution["lam_x"]).ravel()
+            return self._fallback(z0, T, u_prev, status, outcome.iterations, elapsed)
+        moves = np.clip(outcome.moves, self.u_min, self.u_max)
+        self._lam_x = outcome.lam_x
         planned = self._held(moves)
         self._plan = _Plan(planned)
         X, cost = self._rollout(moves.ravel(), p)
         u = planned[0].copy()
         self.u_prev = u
         return MPCResult(u, planned, np.asarray(X).T, float(cost), status, True,
-                         iterations, elapsed)
+                         outcome.iterations, elapsed)
+
+    def _call_solver(self, args: dict[str, Any]) -> _SolverOutcome:
+        """Run the NLP solver and read its statistics; never raises.
+
+        Everything the solver hands back is treated as untrusted: the call itself, its
+        ``stats()`` (CasADi 3.8 raises from ``stats()`` after a solve that raised), every
+        field of the statistics and the solution's arrays.  Any failure becomes an
+        unsuccessful outcome whose status says what went wrong.
+        """
+        # CasADi writes its warnings (NaN/Inf in an evaluation, failed multipliers, ...)
+        # to sys.stderr; they belong to this solve's outcome, not to the user's terminal
+        messages = io.StringIO()
+        solution: Any = None
+        error: str | None = None
+        try:
+            with contextlib.redirect_stderr(messages):
+                solution = self._solver(**args)
+        except Exception as exc:  # noqa: BLE001 - e.g. a NaN in a function evaluation
+            error = _one_line(exc)
+        self.solver_messages = " ".join(messages.getvalue().split())[:500]
+        try:
+            stats = self._solver.stats()
+            if not isinstance(stats, dict):
+                raise TypeError(f"stats() returned {type(stats).__name__}, not a dict")
+        except Exception as exc:  # noqa: BLE001 - stats() itself may fail
+            stats = {}
+            if error is None:
+                error = f"solver statistics unavailable: {_one_line(exc)}"
+        iterations = _int_or_zero(stats.get("iter_count"))
+        if error is not None:
+            return _SolverOutcome(error, False, iterations)
+        if "success" not in stats:
+            return _SolverOutcome("solver statistics lack 'success'", False, iterations)
+        status = str(stats.get("return_status", "unknown"))
+        if not bool(stats["success"]):
+            return _SolverOutcome(status, False, iterations)
+        try:
+            moves = np.asarray(solution["x"], dtype=float).reshape(self.n_c, self.n_inputs)
+            lam_x = np.asarray(solution["lam_x"], dtype=float).ravel()
+        except Exception as exc:  # noqa: BLE001 - a solution without the expected arrays
+            return _SolverOutcome(f"malformed solution: {_one_line(exc)}", False, iterations)
+        if not np.all(np.isfinite(moves)):
+            return _SolverOutcome("non_finite_solution", False, iterations)
+        if not np.all(np.isfinite(lam_x)):
+            lam_x = None
+        return _SolverOutcome(status, True, iterations, moves, lam_x)
 
     def _fallback(self, z0: np.ndarray, T: np.ndarray, u_prev: np.ndarray, status: str,
                   iterations: int, elapsed: float) -> MPCResult:

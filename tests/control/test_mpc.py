@@ -205,6 +205,89 @@ class _Broken:
         return {"return_status": "broken", "success": False, "iter_count": 0}
 
 
+class _FakeSolver:
+    """A stand-in for the CasADi solver function: how it fails is set by the test, not by
+    CasADi's internals (CasADi 3.8 raises from ``stats()`` after a solve that raised)."""
+
+    def __init__(self, real, call=None, stats=None):
+        self._real, self._call, self._stats = real, call, stats
+
+    def __call__(self, **kwargs):
+        return self._call(**kwargs) if self._call else self._real(**kwargs)
+
+    def stats(self):
+        return self._stats() if self._stats else self._real.stats()
+
+
+def _raise(message):
+    def fail(**kwargs):
+        raise RuntimeError(message)
+    return fail
+
+
+def _stats_raise():
+    raise RuntimeError("Error in Function::stats for 'cluster_mpc' [Sqpmethod]: "
+                       "basic_string: construction from null is not valid")
+
+
+@pytest.mark.parametrize(
+    ("call", "stats", "status"),
+    [
+        (_raise("forced solve failure"), _stats_raise, "forced solve failure"),
+        (None, _stats_raise, "solver statistics unavailable: Error in Function::stats"),
+        (None, lambda: None, "solver statistics unavailable: stats() returned NoneType"),
+        (None, lambda: {"return_status": "Solve_Succeeded", "iter_count": 3},
+         "solver statistics lack 'success'"),
+        (None, lambda: {"success": True, "iter_count": "many"}, "unknown"),
+        (lambda **kw: {"x": np.full(10, np.nan), "lam_x": np.zeros(10)},
+         lambda: {"success": True, "return_status": "Solve_Succeeded"},
+         "non_finite_solution"),
+        (lambda **kw: {"lam_x": np.zeros(10)},
+         lambda: {"success": True, "return_status": "Solve_Succeeded"},
+         "malformed solution"),
+        (lambda **kw: {"x": np.zeros(3), "lam_x": np.zeros(10)},
+         lambda: {"success": True, "return_status": "Solve_Succeeded"},
+         "malformed solution"),
+        (_raise(""), lambda: {"success": False}, "RuntimeError"),
+    ],
+    ids=["solve and stats raise", "stats raises", "stats not a dict", "no success field",
+         "odd iteration count", "NaN solution", "no x", "wrong shape", "empty message"],
+)
+def test_a_solver_failure_of_any_kind_is_a_fallback(dyn, test_end_state, call, stats,
+                                                     status):
+    mpc = ClusterMPC(dyn)
+    good = mpc.solve(test_end_state, ref.FIXED_POINT)
+    assert good.success
+    mpc._solver = _FakeSolver(mpc._solver, call, stats)
+    result = mpc.solve(test_end_state, ref.FIXED_POINT)
+    if status == "unknown":  # a success whose iteration count is garbage still counts
+        assert result.success and result.iterations == 0
+        return
+    assert not result.success and result.fallback == "shifted_plan"
+    assert result.status.startswith(status), result.status
+    assert result.u[0] == pytest.approx(good.planned[1, 0])
+    assert np.all(np.isfinite(result.predicted))
+    mpc._solver = mpc._solver._real  # and the next solve recovers
+    assert mpc.solve(test_end_state, ref.FIXED_POINT).success
+
+
+def test_long_horizon_solve_from_test_states_never_raises(test_end_state):
+    """The README's ClusterMPC on a fitted CRM with n_p = n_c = 80, from the first 6 of 40
+    states spread over the test phase (under CasADi 3.8.2 the first five solves stop in
+    their first SQP iteration and ``stats()`` raised; the sixth converges)."""
+    from crm_cosim.model.crm import ClusterRegressionModel
+
+    data = ref.lorenz_reference_data()
+    crm = ClusterRegressionModel(n_clusters=10).fit(data.X_train, data.U_train,
+                                                    data.t_train)
+    mpc = ClusterMPC(crm, n_p=80, n_c=80, Ts=0.01, max_iter=30)
+    for x in data.X_test[:: len(data.X_test) // 40][:6]:
+        mpc.reset()
+        result = mpc.solve(crm.encode(x), ref.FIXED_POINT)
+        assert np.all(np.abs(result.u) <= 50.0)
+        assert isinstance(result.status, str) and result.status
+
+
 def test_non_finite_state_falls_back_without_raising(dyn):
     mpc = ClusterMPC(dyn)
     result = mpc.solve(np.array([np.nan, 0.0, 0.0]), ref.FIXED_POINT)
