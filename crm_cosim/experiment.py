@@ -809,7 +809,8 @@ def summarize(scenario: Scenario, store_arrays: dict[str, tuple[np.ndarray, np.n
 
     ``unforced`` holds the unforced baseline runs of :func:`unforced_baselines`; a
     controller whose windows all have one gets an ``unforced`` entry with the same figures
-    (J against the same reference, time to stay, lobe switches, residence times).
+    (J against the same reference, time to stay, lobe switches where the target has lobes,
+    residence times).
     """
     summary: dict[str, Any] = {"scenario": scenario.name, "status": status,
                                "time_unit": scenario.time_unit}
@@ -838,8 +839,7 @@ def summarize(scenario: Scenario, store_arrays: dict[str, tuple[np.ndarray, np.n
                 cluster_model.centroids_.shape[1] == X.shape[1]:
             labels = np.asarray(cluster_model.assign(X), dtype=int)
             K = int(cluster_model.centroids_.shape[0])
-        short = [f.split(".", 1)[-1] for f in model_spec.features]
-        lobe_feature = short.index("x") if "x" in short else 0
+        lobe_feature = _lobe_feature(spec.target, model_spec.features)
         figures = control_summary(t, X, U, records, Q=spec.Q, R_u=spec.R_u, R_du=spec.R_du,
                                   reach_radius=spec.reach_radius, labels=labels, n_clusters=K,
                                   lobe_feature=lobe_feature)
@@ -862,6 +862,18 @@ def summarize(scenario: Scenario, store_arrays: dict[str, tuple[np.ndarray, np.n
         controllers[name] = figures
     summary["controllers"] = controllers
     return summary
+
+
+def _lobe_feature(target: Any, features: Sequence[str]) -> int | None:
+    """The feature column whose sign tells the lobe, for a target defined by lobes (a lobe
+    target, hopping between lobes, a flipper then a lobe); ``None`` for the others, whose
+    summary has no lobe switches (a lobe means nothing for most plants)."""
+    if target.kind == "flipper":
+        target = target.then
+    if target.kind == "lobe" or (target.kind == "hopping" and target.between):
+        short = [f.split(".", 1)[-1] for f in features]
+        return short.index(target.feature.split(".", 1)[-1])
+    return None
 
 
 def _phase(scenario: Scenario, name: str) -> PhaseSpec:
@@ -1142,6 +1154,8 @@ def _phase_controller(run: _Run, phase: PhaseSpec, index: int) -> Any:
         inputs = phase.inputs or [f"{p}.{u}" for p, (ins, _) in run.plant_io.items()
                                   for u in ins if f"{p}.{u}" not in driven]
         return excitation.SignalController(inputs, [signal_] * len(inputs))
+    if not phase.controllers:
+        return None  # a free phase: the inputs keep their values
     controllers = []
     for name in phase.controllers:
         if name not in run.controllers:

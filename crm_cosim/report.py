@@ -66,11 +66,12 @@ def reference_trajectory(t: np.ndarray, mpc: dict[str, np.ndarray], n_features: 
 def control_summary(t: np.ndarray, X: np.ndarray, U: np.ndarray, mpc: dict[str, np.ndarray],
                     Q: Any = 1.0, R_u: Any = 1e-3, R_du: Any = 1e-3, reach_radius: float = 1.0,
                     labels: np.ndarray | None = None, n_clusters: int | None = None,
-                    lobe_feature: int = 0) -> dict[str, Any]:
+                    lobe_feature: int | None = None) -> dict[str, Any]:
     """Closed-loop figures of one controller over its control phase(s).
 
     ``t``, ``X`` (features), ``U`` (inputs applied from each sample on) are the plant's
-    samples; ``mpc`` the controller's record columns.
+    samples; ``mpc`` the controller's record columns.  ``lobe_feature`` (the column whose
+    sign tells the lobe, for targets defined by lobes) adds ``lobe_switches``.
     """
     reference = reference_trajectory(t, mpc, X.shape[1])
     active = np.all(np.isfinite(reference), axis=1)
@@ -116,7 +117,8 @@ def control_summary(t: np.ndarray, X: np.ndarray, U: np.ndarray, mpc: dict[str, 
             changes = np.flatnonzero(np.diff(target_cluster[np.isfinite(target_cluster)]) != 0)
             summary["target_switches"] = int(changes.size)
     summary["effort"] = control_metrics.input_effort(U)
-    summary["lobe_switches"] = control_metrics.lobe_switches(X, feature=lobe_feature)
+    if lobe_feature is not None:
+        summary["lobe_switches"] = control_metrics.lobe_switches(X, feature=lobe_feature)
     if labels is not None and n_clusters:
         dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
         residence = control_metrics.residence_times(labels, n_clusters, dt)
@@ -213,7 +215,8 @@ def format_summary(summary: dict[str, Any], include_wall_time: bool = True) -> s
                          _fmt(control.get("mean_distance_last_2s"))))
         rows.append((label, "Kaiser's J", _fmt(control.get("J"))))
         rows.append((label, "effort Σu²", _fmt(control.get("effort"))))
-        rows.append((label, "lobe switches", _fmt(control.get("lobe_switches"))))
+        if "lobe_switches" in control:
+            rows.append((label, "lobe switches", _fmt(control["lobe_switches"])))
         if control.get("residence") is not None:
             rows.append((label, "residence (fraction per cluster)",
                          " ".join(f"{v:.2f}" for v in control["residence"])))
@@ -224,7 +227,9 @@ def format_summary(summary: dict[str, Any], include_wall_time: bool = True) -> s
                          _fmt(unforced.get("final_distance"))))
             rows.append((label, f"unforced: mean distance, last 2{unit}",
                          _fmt(unforced.get("mean_distance_last_2s"))))
-            rows.append((label, "unforced: lobe switches", _fmt(unforced.get("lobe_switches"))))
+            if "lobe_switches" in unforced:
+                rows.append((label, "unforced: lobe switches",
+                             _fmt(unforced["lobe_switches"])))
             if unforced.get("residence") is not None:
                 rows.append((label, "unforced: residence (fraction per cluster)",
                              " ".join(f"{v:.2f}" for v in unforced["residence"])))

@@ -225,13 +225,15 @@ class ModelSpec(_Spec):
     """A model identified from the samples of the ``fit`` phases.
 
     ``features`` and ``inputs`` are plant variables (``plant.var``, or ``var`` when only one
-    plant has it).  The remaining keys are the model's hyper-parameters; those that do not
-    apply to a model type are ignored by it.
+    plant has it).  Without ``inputs`` the model is autonomous (a plant with no inputs, or
+    one observed only): it is fitted, tested and recorded, but no controller can use it.
+    The remaining keys are the model's hyper-parameters; those that do not apply to a model
+    type are ignored by it.
     """
 
     type: Literal["crm", "sindyc", "dmdc"] = "crm"
     features: list[str] = Field(min_length=1)
-    inputs: list[str] = Field(min_length=1)
+    inputs: list[str] = []
     fit: list[str] = Field(min_length=1)
     test: list[str] = []
     n_clusters: PositiveInt | Literal["auto"] = 10
@@ -378,7 +380,10 @@ class ControllerSpec(_Spec):
 
 # --- phases and the scenario ------------------------------------------------------------
 class PhaseSpec(_Spec):
-    """One phase: ``duration`` seconds under an ``excitation`` signal or ``controller``(s).
+    """One phase: ``duration`` seconds under an ``excitation`` signal, ``controller``(s),
+    or neither: then the plants run free, their inputs keep the values they have (the
+    FMU's start values until a phase drives them), as for a warm-up or an observation-only
+    plant without inputs.
 
     ``inputs`` are the plant inputs the excitation drives (default: every plant input that
     no connection drives).
@@ -392,9 +397,9 @@ class PhaseSpec(_Spec):
 
     @model_validator(mode="after")
     def _one_driver(self) -> PhaseSpec:
-        if (self.excitation is None) == (self.controller is None):
-            raise ValueError("give exactly one of 'excitation' or 'controller'")
-        if self.controller is not None and self.inputs is not None:
+        if self.excitation is not None and self.controller is not None:
+            raise ValueError("give 'excitation' or 'controller', not both")
+        if self.excitation is None and self.inputs is not None:
             raise ValueError("'inputs' only applies to an excitation phase")
         return self
 
@@ -726,6 +731,10 @@ def check_consistency(scenario: Scenario) -> None:
                         f"expected a multiple of step_size = {scenario.step_size:g}, got "
                         f"{spec.period:g}")
         model = models[spec.model]
+        if not model.inputs:
+            raise _fail(scenario, f"{key}.model",
+                        f"model {spec.model!r} has no inputs, so there is nothing to control "
+                        f"(give {model_keys[spec.model]}.inputs)")
         target = spec.target
         if target.kind != "point" and model.type != "crm":
             raise _fail(scenario, f"{key}.target",
@@ -978,9 +987,13 @@ def check_plant_variables(scenario: Scenario) -> dict[str, dict[str, Any]]:
         except ValueError as error:
             raise _fail(scenario, key, str(error)) from None
 
+    driven = set()
     for index, (source, destination) in enumerate(scenario.connections):
         resolve(source, f"connections[{index}][0]", 1)
         resolve(destination, f"connections[{index}][1]", 0)
+        driven.add(resolve_variable(destination, io_names, 0))
+    free_inputs = [(p, column) for p, (ins, _) in io_names.items()
+                   for column in range(len(ins)) if (p, column) not in driven]
     model_keys = {"model": "model", **{n: f"models.{n}" for n in scenario.models}}
     for name, spec in scenario.all_models.items():
         owners = {resolve(feature, f"{model_keys[name]}.features", 1)
@@ -993,5 +1006,9 @@ def check_plant_variables(scenario: Scenario) -> dict[str, dict[str, Any]]:
     for index, phase in enumerate(scenario.phases):
         for variable in phase.inputs or []:
             resolve(variable, f"phases[{index}].inputs", 0)
+        if phase.excitation is not None and not phase.inputs and not free_inputs:
+            raise _fail(scenario, f"phases[{index}].excitation",
+                        "no plant input to excite (the plants have no inputs that a connection "
+                        "does not drive): leave 'excitation' out for a free-running phase")
     return info
 

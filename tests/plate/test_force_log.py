@@ -47,8 +47,15 @@ def test_shipped_log_is_what_the_fmu_records(live_run):
     n = len(live_run.time)
     assert n == round(LIVE_DURATION / LOG_STEP)
     np.testing.assert_allclose(shipped.time[:n], live_run.time, atol=1e-12)
-    np.testing.assert_array_equal(shipped.u_jet[:n], live_run.u_jet)
-    np.testing.assert_array_equal(shipped.X[:n], live_run.X)
+    # The CSV was written on another machine: the lattice kernel is compiled for the host
+    # CPU (SIMD width, FMA contraction) and libm differs, so the same run agrees to rounding,
+    # not bit for bit (3.5e-14 seen).  1e-10 on O(1) coefficients keeps a margin of ~3000
+    # over that and stays 1e4 below the smallest change of any coefficient from one sample
+    # to the next (8e-7), so a shifted, resampled or differently forced run still fails.
+    # (Bit-exactness on one machine is tested where it is promised: FMU state restore,
+    # replay --refit.)
+    np.testing.assert_allclose(shipped.u_jet[:n], live_run.u_jet, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(shipped.X[:n], live_run.X, rtol=0, atol=1e-10)
 
 
 def test_replay_fit_equals_live_fit(live_run, tmp_path):

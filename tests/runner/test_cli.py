@@ -39,10 +39,10 @@ def test_run_prints_the_summary(short_run: ShortRun) -> None:
     assert out.startswith("scenario lorenz_fixed_point: completed, 3.5 s simulated")
     for item in ("clusters K", "library terms (all → kept)", "test: prediction NRMSE",
                  "valid prediction time", "time to target", "Kaiser's J", "effort",
-                 "lobe switches", "residence", "solve time median / p99", "wall time",
-                 "time to stay within 1.0", "unforced: lobe switches",
-                 "unforced: residence", "unforced: Kaiser's J"):
+                 "residence", "solve time median / p99", "wall time",
+                 "time to stay within 1.0", "unforced: residence", "unforced: Kaiser's J"):
         assert item in out, item
+    assert "lobe switches" not in out  # a fixed-point target has no lobes
     assert f"log: {short_run.log}" in out
     assert short_run.result.stderr == ""  # no progress bars when not a terminal
 

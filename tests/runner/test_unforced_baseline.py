@@ -16,6 +16,7 @@ from crm_cosim.experiment import (
     start_recording,
     unforced_baselines,
 )
+from crm_cosim.report import format_summary
 from crm_cosim.scenario import check_plant_variables, load_scenario
 
 from .conftest import FIXED_POINT, SHORT
@@ -57,8 +58,20 @@ def test_run_summary_reports_the_unforced_baseline() -> None:
     assert unforced["J"] > control["J"]  # the MPC pulls towards the fixed point
     assert abs(sum(unforced["residence"]) - 1.0) < 1e-9
     assert len(unforced["residence"]) == len(control["residence"]) == 6
-    assert isinstance(unforced["lobe_switches"], int)
+    assert "lobe_switches" not in control and "lobe_switches" not in unforced
     assert "time_to_stay" in control and "time_to_stay" in unforced
+
+
+def test_lobe_switches_are_summarised_for_lobe_targets_only() -> None:
+    """Lobe switches mean something only where the target is defined by lobes: then both
+    the controlled run and its unforced baseline count them on the target's feature."""
+    lobe = ['controller.target={kind="lobe", lobe="left", feature="x"}']
+    summary = run_scenario(load_scenario(FIXED_POINT, [*SHORT, *lobe]), record=False,
+                           quiet=True).summary
+    control = summary["controllers"]["controller"]
+    assert isinstance(control["lobe_switches"], int)
+    assert isinstance(control["unforced"]["lobe_switches"], int)
+    assert "lobe switches" in format_summary(summary)
 
 
 def test_baseline_can_be_switched_off() -> None:
