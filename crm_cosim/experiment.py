@@ -1219,6 +1219,7 @@ def _fit_model(run: _Run, name: str) -> None:
         run.recorder.log_event(t_now, "info", f"model {name!r} ({spec.type}) fitted on "
                                f"{len(t)} samples in {fit_seconds:.2f} s", source="model",
                                kind="model_fit", model=name, samples=len(t))
+        run.recorder.flush()  # the model is on disk before the phases that use it
         if run.crm_writer is not None and run.crm_writer.model is None \
                 and hasattr(model, "centroids_"):
             run.crm_writer.attach(model, columns, run.store.count[columns.plant],

@@ -8,7 +8,9 @@ Messages are JSON with a JSON Schema per channel; ``log_time`` and ``publish_tim
 simulation time in nanoseconds.  Chunks are zstd-compressed; the file gets a summary,
 statistics and chunk/message indexes when the run ends, whether it ended well or not.  A
 writer that is killed leaves a file :func:`crm_cosim.recording.read_log` reads up to the
-last complete chunk.
+last complete chunk.  The header and ``/run/config`` are flushed to disk when the recorder is
+made, and everything written so far (the plant channels, the initial state) at every phase
+start, so even a crash in the first step leaves a readable file that names the run.
 """
 
 from __future__ import annotations
@@ -152,6 +154,7 @@ class MCAPRecorder(Observer):
         self.channel_message_counts: dict[str, int] = {}
         self._write_json("/run/config", 0.0, config or {}, title="crm_cosim.RunConfig")
         self._register("/events", schemas.foxglove_log_schema())
+        self.flush()  # a crash in the very first step still leaves a file naming the run
 
     @property
     def message_count(self) -> int:
@@ -210,6 +213,13 @@ class MCAPRecorder(Observer):
                 topic, schemas.plant_schema(plant.name, plant.inputs, plant.outputs), metadata)
             self._plants[plant.name] = _PlantChannel(channel_id, plant.inputs, plant.outputs)
 
+    def flush(self) -> None:
+        """Write the chunk in progress and hand everything to the operating system (a
+        killed process then loses nothing written so far; a small chunk compresses less,
+        so this is called at the run's milestones, not per step)."""
+        if not self._closed:
+            self._writer.flush()
+
     def on_step(self, t: float, plant: str, inputs: np.ndarray, outputs: np.ndarray) -> None:
         channel = self._plants[plant]
         values = inputs.tolist() + outputs.tolist()
@@ -241,6 +251,9 @@ class MCAPRecorder(Observer):
         self._phase = name
         self._write_json("/run/phase", t, {"phase": name, "event": "start", "t": t,
                                            "duration": duration}, title="crm_cosim.Phase")
+        # before the phase's first step: the plant channels (and the initial state) are on
+        # disk even if the plant crashes the process in that step
+        self.flush()
 
     def on_phase_end(self, name: str, t: float) -> None:
         self._write_json("/run/phase", t, {"phase": name, "event": "end", "t": t,

@@ -102,13 +102,15 @@ def check_log(path: Path, status: str, *error_parts: str) -> list[dict[str, Any]
 # ------------------------------------------------------------------------- FMUs
 _CRASHY = '''
     import math
+    import os
 
     from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 
 
     class Crashy(Fmi2Slave):
         """x' = -x + u, y = sin 7t + 0.3 x, z = x cos 3t; from t >= fail_at, mode 1 raises,
-        2 returns False (discard), 3 makes y NaN, 4 makes every output 1e200."""
+        2 returns False (discard), 3 makes y NaN, 4 makes every output 1e200, 5 aborts the
+        process (SIGABRT)."""
 
         def __init__(self, **kwargs):
             super().__init__(**kwargs)
@@ -130,6 +132,8 @@ _CRASHY = '''
                 raise RuntimeError(f"the model broke at t={t}")
             if failing and self.mode == 2:
                 return False
+            if failing and self.mode == 5:
+                os.abort()
             self.x += step_size * (-self.x + self.u)
             self.y = math.sin(7 * t) + 0.3 * self.x
             self.z = math.cos(3 * t) * self.x

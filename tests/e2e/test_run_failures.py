@@ -5,11 +5,13 @@ cannot be written."""
 from __future__ import annotations
 
 import json
+import signal
 from pathlib import Path
 
 import pytest
 from mcap.reader import make_reader
 
+from crm_cosim.recording import read_log
 from tests.e2e.conftest import (
     FIXED_POINT,
     SHORT,
@@ -44,6 +46,26 @@ def test_fmu_failing_mid_run_exits_1_with_a_finished_log(case: str, crashy_dir: 
     events = check_log(log, "failed", *parts)
     fitted = any(e["details"].get("kind") == "model_fit" for e in events)
     assert fitted == (fail_at > 3.0)  # NaN in training never reaches the fit
+
+
+def test_a_crash_in_the_first_steps_leaves_a_log_that_names_the_run(crashy_dir: Path,
+                                                                      tmp_path: Path) -> None:
+    """The FMU aborts the whole process at t = 0.5 (step 0.001: 500 steps, far less than a
+    chunk): the header, the schemas, the channels and /run/config are on disk already."""
+    log = tmp_path / "aborted.mcap"
+    result = cli("run", "crashy.toml", "--quiet", "--log", log,
+                 *sets("step_size=0.001", "plants.lag.parameters.mode=5",
+                       "plants.lag.parameters.fail_at=0.5"), cwd=crashy_dir)
+    assert result.returncode == -signal.SIGABRT, (result.returncode, result.stderr)
+    assert log.stat().st_size > 0
+    recovered = read_log(log)
+    assert recovered.truncated and recovered.status == "truncated"
+    assert recovered.config["scenario"]["name"] == "crashy"
+    assert recovered.config["scenario"]["plants"][0]["parameters"]["mode"] == 5
+    assert recovered.plants["lag"].t.tolist() == [0.0]  # the initial state
+    replay = cli("replay", log)
+    no_traceback(replay.stdout, replay.stderr)
+    assert replay.stdout.startswith("scenario crashy: "), (replay.stdout, replay.stderr)
 
 
 def test_huge_outputs_complete_with_warnings_in_the_log_not_on_stderr(
