@@ -9,6 +9,7 @@ controllers, and returns the summary (also written to the log's ``/metrics``).
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import importlib
 import math
@@ -18,7 +19,7 @@ import sys
 import tempfile
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -721,6 +722,56 @@ class _Run:
         self.activity = "while starting the plants"  # what the run is doing (for Ctrl-C)
         self.image_dirs: dict[str, Path] = {}
         self.image_recorders: list[ImageDirectoryRecorder] = []
+        self.interrupts = InterruptGate()
+
+
+class InterruptGate:
+    """How Ctrl-C (SIGINT) reaches a run without ever cutting a log write in half.
+
+    While a phase runs, the first Ctrl-C asks the orchestrator to stop at the next step;
+    more presses within ``force_after`` seconds are ignored (the stop is under way, and a
+    ``KeyboardInterrupt`` raised inside the recorder could leave a chunk half written);
+    a press after that, when the step still has not returned (a hung plant), stops at
+    once.  Between phases (a model fit has no step to stop at) a Ctrl-C stops at once,
+    except inside :meth:`deferred` sections (log writes), where it is raised at their end.
+    """
+
+    force_after = 1.0
+
+    def __init__(self) -> None:
+        self.orchestrator: Any = None
+        self.requested = False
+        self._requested_at = math.inf
+        self._depth = 0
+        self._pending = False
+
+    def on_sigint(self, signum: int, frame: Any) -> None:
+        """The SIGINT handler."""
+        now = time.monotonic()
+        if self.orchestrator is not None and self.orchestrator.phase is not None:
+            if not self.requested:
+                self.requested, self._requested_at = True, now
+                self.orchestrator.request_stop()
+                return
+            if now - self._requested_at < self.force_after:
+                return
+        self.requested = True
+        if self._depth:
+            self._pending = True
+            return
+        raise KeyboardInterrupt
+
+    @contextlib.contextmanager
+    def deferred(self) -> Iterator[None]:
+        """A section that a Ctrl-C does not interrupt; it takes effect at the end."""
+        self._depth += 1
+        try:
+            yield
+        finally:
+            self._depth -= 1
+        if not self._depth and self._pending:
+            self._pending = False
+            raise KeyboardInterrupt
 
 
 def start_recording(orchestrator: Any, observers: Sequence[Observer]) -> None:
@@ -977,7 +1028,7 @@ def _run_scenario(scenario: Scenario, log_path: str | Path | None, record: bool,
 
     orchestrator = None
     previous_handler = None
-    interrupted = {"flag": False}
+    gate = run.interrupts
     error: BaseException | None = None
     status = "completed"
     try:
@@ -988,21 +1039,13 @@ def _run_scenario(scenario: Scenario, log_path: str | Path | None, record: bool,
                                     connections=[tuple(c) for c in scenario.connections],
                                     observers=observers)
         sink.clock = orchestrator
-        start_recording(orchestrator, observers)
-
-        def on_sigint(signum: int, frame: Any) -> None:
-            if interrupted["flag"] or orchestrator.phase is None:
-                # a second Ctrl-C, or one during a fit (no step to stop at): stop now;
-                # the log is still finished
-                interrupted["flag"] = True
-                raise KeyboardInterrupt
-            interrupted["flag"] = True
-            orchestrator.request_stop()
-
+        gate.orchestrator = orchestrator
         try:
-            previous_handler = signal.signal(signal.SIGINT, on_sigint)
+            previous_handler = signal.signal(signal.SIGINT, gate.on_sigint)
         except ValueError:  # not in the main thread
             previous_handler = None
+        with gate.deferred():
+            start_recording(orchestrator, observers)
         fit_after = {name: max(i for i, p in enumerate(scenario.phases) if p.name in spec.fit)
                      for name, spec in scenario.all_models.items()}
         for index, phase in enumerate(scenario.phases):
@@ -1010,7 +1053,7 @@ def _run_scenario(scenario: Scenario, log_path: str | Path | None, record: bool,
             controller = _phase_controller(run, phase, index)
             run.activity = f"in phase {phase.name!r}"
             orchestrator.run_phase(phase.name, phase.duration, controller)
-            if interrupted["flag"] or getattr(orchestrator, "stop_requested", False):
+            if gate.requested:
                 raise RunInterrupted(f"interrupted by the user in phase {phase.name!r}")
             for name, last in fit_after.items():
                 if last == index:
@@ -1214,16 +1257,26 @@ def _fit_model(run: _Run, name: str) -> None:
             run.k_curves[name] = k_selection_curve(X, spec, scenario.seeds.model)
     t_now = windows[-1][1]
     if run.recorder is not None:
-        run.recorder.write("/model", t_now, model_record(name, spec, model, analysis,
-                                                         run.k_curves.get(name), {}))
-        run.recorder.log_event(t_now, "info", f"model {name!r} ({spec.type}) fitted on "
-                               f"{len(t)} samples in {fit_seconds:.2f} s", source="model",
-                               kind="model_fit", model=name, samples=len(t))
-        run.recorder.flush()  # the model is on disk before the phases that use it
-        if run.crm_writer is not None and run.crm_writer.model is None \
-                and hasattr(model, "centroids_"):
-            run.crm_writer.attach(model, columns, run.store.count[columns.plant],
-                                  run.store.phases)
+        with run.interrupts.deferred():
+            _record_model(run, name, spec, model, columns, analysis, t, t_now, fit_seconds)
+
+
+def _record_model(run: _Run, name: str, spec: ModelSpec, model: Any, columns: ModelColumns,
+                  analysis: dict[str, Any] | None, t: np.ndarray, t_now: float,
+                  fit_seconds: float) -> None:
+    """The fitted model into the log: ``/model``, its event, and ``/crm/state`` so far;
+    flushed, so the model is on disk before the phases that use it."""
+    recorder = run.recorder
+    recorder.write("/model", t_now, model_record(name, spec, model, analysis,
+                                                 run.k_curves.get(name), {}))
+    recorder.log_event(t_now, "info", f"model {name!r} ({spec.type}) fitted on {len(t)} "
+                       f"samples in {fit_seconds:.2f} s", source="model", kind="model_fit",
+                       model=name, samples=len(t))
+    if run.crm_writer is not None and run.crm_writer.model is None \
+            and hasattr(model, "centroids_"):
+        run.crm_writer.attach(model, columns, run.store.count[columns.plant],
+                              run.store.phases)
+    recorder.flush()
 
 
 def _finish(orchestrator: Any, run: _Run, error: BaseException | None, t: float) -> None:

@@ -10,7 +10,15 @@ from pathlib import Path
 import pytest
 
 from crm_cosim.recording import read_log
-from tests.e2e.conftest import FIXED_POINT, check_log, check_one_line, cli, popen, sets
+from tests.e2e.conftest import (
+    FIXED_POINT,
+    check_log,
+    check_one_line,
+    cli,
+    no_traceback,
+    popen,
+    sets,
+)
 
 BASE = ["model.n_clusters=6", "model.n_init=2", "model.k_range=[2, 8]"]
 
@@ -134,9 +142,17 @@ def test_replay_of_a_truncated_log_reads_up_to_the_cut(lorenz_log: Path, tmp_pat
     assert simulated == pytest.approx(recovered.plants["lorenz"].t[-1], abs=1e-9)
 
 
-@pytest.mark.parametrize("size", [1, 7, 8, 100, 5000])
+def _first_chunk_end(log: Path) -> int:
+    from crm_cosim.recording.reader import _top_level_records
+
+    data = log.read_bytes()
+    return next(b for op, _, b in _top_level_records(data, len(data)) if op == 0x06)
+
+
+@pytest.mark.parametrize("size", [1, 7, 8, 100, -1])
 def test_replay_of_a_log_cut_before_its_first_chunk(lorenz_log: Path, tmp_path: Path,
                                                     size: int) -> None:
+    size = _first_chunk_end(lorenz_log) - 1 if size == -1 else size
     cut = tmp_path / "early.mcap"
     cut.write_bytes(lorenz_log.read_bytes()[:size])
     result = cli("replay", cut)
@@ -145,6 +161,20 @@ def test_replay_of_a_log_cut_before_its_first_chunk(lorenz_log: Path, tmp_path: 
     line = check_one_line(result.returncode, result.stdout, result.stderr, 1, "early.mcap",
                           expected)
     assert "truncated" in line
+
+
+def test_the_first_chunk_holds_the_run_configuration(lorenz_log: Path, tmp_path: Path) -> None:
+    """The recorder flushes the header and /run/config at once: a log cut right after its
+    first chunk (a crash in the first step) still names the scenario."""
+    cut = tmp_path / "first.mcap"
+    cut.write_bytes(lorenz_log.read_bytes()[:_first_chunk_end(lorenz_log)])
+    assert cut.stat().st_size < 10_000
+    result = cli("replay", cut)
+    no_traceback(result.stdout, result.stderr)
+    assert result.returncode == 0, result.stderr
+    assert result.stderr.startswith("crm-cosim: warning: log first.mcap is truncated")
+    assert result.stdout.startswith("scenario lorenz_fixed_point: ")
+    assert read_log(cut).config["scenario"]["name"] == "lorenz_fixed_point"
 
 
 def test_replay_of_a_damaged_log(lorenz_log: Path, tmp_path: Path) -> None:
@@ -169,7 +199,8 @@ def test_a_damaged_chunk_loses_only_its_own_messages(lorenz_log: Path, tmp_path:
     data = bytearray(lorenz_log.read_bytes())
     chunks = [(a, b) for op, a, b in _top_level_records(bytes(data), len(data)) if op == 0x06]
     assert len(chunks) >= 3
-    start, stop = chunks[len(chunks) // 2]
+    # the largest chunk before the last (the small ones are the flushes at phase starts)
+    start, stop = max(chunks[:-1], key=lambda chunk: chunk[1] - chunk[0])
     inner = start + (stop - start) // 2  # inside the compressed records
     data[inner:inner + 64] = bytes(b ^ 0xA5 for b in data[inner:inner + 64])
     damaged = tmp_path / "chunk.mcap"
