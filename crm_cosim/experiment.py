@@ -876,12 +876,13 @@ def summarize(scenario: Scenario, store_arrays: dict[str, tuple[np.ndarray, np.n
     controllers: dict[str, Any] = {}
     for name, spec in scenario.all_controllers.items():
         model_spec = scenario.all_models[spec.model]
-        windows = [(start, end) for phase, start, end in phases
-                   if end is not None and name in _phase(scenario, phase).controllers]
+        windows = control_windows(scenario, name, phases)
         if not windows or spec.model not in models:
             continue
         columns = model_columns(model_spec, names)
         t, X, U = model_data(store_arrays[columns.plant], columns, windows)
+        if not len(t):
+            continue
         records = mpc.get(name, {})
         cluster_model = models[spec.model] if hasattr(models[spec.model], "centroids_") \
             else next((m for m in models.values() if hasattr(m, "centroids_")), None)
@@ -896,6 +897,8 @@ def summarize(scenario: Scenario, store_arrays: dict[str, tuple[np.ndarray, np.n
                                   lobe_feature=lobe_feature)
         figures["solver"] = solver_summary(records)
         figures["reach_radius"] = spec.reach_radius
+        if math.isinf(windows[-1][1]):  # a log cut in this phase: summarised up to the cut
+            figures["cut_at"] = float(t[-1])
         if unforced and all(w in unforced for w in windows):
             tb, Xb, Ub = (np.concatenate(parts) for parts in zip(
                 *(model_data(unforced[w][columns.plant], columns, [w]) for w in windows),
@@ -913,6 +916,14 @@ def summarize(scenario: Scenario, store_arrays: dict[str, tuple[np.ndarray, np.n
         controllers[name] = figures
     summary["controllers"] = controllers
     return summary
+
+
+def control_windows(scenario: Scenario, controller: str,
+                    phases: list[tuple[str, float, float | None]]) -> list[tuple[float, float]]:
+    """The time windows of the phases a controller drives; a phase still open (a log cut
+    in it) reaches to the last sample (``end = inf``)."""
+    return [(start, math.inf if end is None else end) for phase, start, end in phases
+            if controller in _phase(scenario, phase).controllers]
 
 
 def _lobe_feature(target: Any, features: Sequence[str]) -> int | None:
@@ -1340,13 +1351,15 @@ def plots_from_arrays(directory: str | Path, scenario: Scenario,
         data[name] = entry
     controls = {}
     for name, spec in scenario.all_controllers.items():
-        windows = [(s, e) for p, s, e in phases
-                   if e is not None and name in _phase(scenario, p).controllers]
+        windows = control_windows(scenario, name, phases)
         if not windows or spec.model not in models:
             continue
         columns = model_columns(scenario.all_models[spec.model], names)
         t, X, U = model_data(store_arrays[columns.plant], columns, windows)
+        if not len(t):
+            continue
         controls[name] = {"t": t, "X": X, "U": U, "features": columns.feature_names,
+                          "inputs": columns.input_names,
                           "reference": reference_trajectory(t, mpc.get(name, {}), X.shape[1])}
     return write_plots(directory, models=models, data=data, analysis=analysis,
                        controls=controls, k_curves=k_curves, time_unit=scenario.time_unit)

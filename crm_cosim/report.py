@@ -201,6 +201,9 @@ def format_summary(summary: dict[str, Any], include_wall_time: bool = True) -> s
                          f"{_fmt(figures.get('duration'), unit)}"))
     for name, control in summary.get("controllers", {}).items():
         label = f"control {name}"
+        if control.get("cut_at") is not None:
+            rows.append((label, "log cut in this phase", "summarised up to t = "
+                         f"{_fmt(control['cut_at'], unit)}"))
         rows.append((label, "target", str(control.get("target", "—"))))
         rows.append((label, "time to target", _fmt(control.get("time_to_target"), unit)))
         if "time_to_stay" in control:
@@ -310,8 +313,9 @@ def write_plots(directory: str | Path, *, models: dict[str, Any],
     ``data[model]`` holds ``t_train, X_train, U_train, t_test, X_test, U_test`` and the
     model predictions ``P_train, P_test``; ``analysis[model]`` the cluster analysis dict
     (``transition_matrix``, ``residence_time``, ``betweenness``); ``controls[name]`` has
-    ``t, X, U, reference`` of each controller; ``data[model]["cluster_images"]`` the
-    image closest to each centroid (``(cluster, t, bytes)`` or ``None``).
+    ``t, X, U, reference`` and the ``features`` and ``inputs`` names of each controller;
+    ``data[model]["cluster_images"]`` the image closest to each centroid
+    (``(cluster, t, bytes)`` or ``None``).
     """
     import matplotlib
 
@@ -428,8 +432,13 @@ def write_plots(directory: str | Path, *, models: dict[str, Any],
             if "reference" in c:
                 axes[i].plot(t, c["reference"][:, i], "g--", lw=1)
             axes[i].set_ylabel(features[i])
-        axes[-1].plot(t, c["U"], "b", lw=1)
-        axes[-1].set_ylabel("u")
+        U = np.asarray(c["U"], dtype=float).reshape(len(t), -1)
+        inputs = list(c.get("inputs") or [f"u{j}" for j in range(U.shape[1])])
+        for j in range(U.shape[1]):
+            axes[-1].plot(t, U[:, j], lw=1, label=inputs[j])
+        if U.shape[1] > 1:
+            axes[-1].legend(fontsize=7)
+        axes[-1].set_ylabel(", ".join(inputs))
         axes[-1].set_xlabel(f"t [{time_unit}]")
         fig.suptitle(f"{name}: controlled trajectory and input")
         save(fig, f"{name}_control.png")

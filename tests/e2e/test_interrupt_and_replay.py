@@ -105,6 +105,33 @@ def test_ctrl_c_during_control_and_a_burst_of_them(tmp_path: Path, lorenz_log: P
         assert read_log(log).mpc["t"].size > 10
 
 
+def test_a_log_killed_in_control_keeps_its_control_summary(tmp_path: Path,
+                                                           lorenz_log: Path) -> None:
+    """kill -9 in the control phase: replay summarises the open phase up to the last
+    sample, says that it was cut, and draws the controller's figure."""
+    log = tmp_path / "killed.mcap"
+    control = [*BASE, "phases.train.duration=2", "phases.test.duration=1",
+               "phases.control.duration=1000"]
+    process = popen("run", FIXED_POINT, "--log", log, "--quiet", *sets(*control))
+    try:
+        _wait(lambda: _size(log) > _size(lorenz_log) + 300_000)
+    finally:
+        process.kill()
+        process.communicate(timeout=60)
+    recovered = read_log(log)
+    assert recovered.status == "truncated" and recovered.mpc["t"].size > 100
+    figures = tmp_path / "figures"
+    result = cli("replay", log, "--plots", figures)
+    assert result.returncode == 0 and "Traceback" not in result.stderr, result.stderr
+    cut = next(line for line in result.stdout.splitlines() if "log cut in this phase" in line)
+    assert cut.startswith("  control controller")
+    t_cut = float(cut.split("summarised up to t = ")[1].split()[0])
+    assert t_cut == pytest.approx(recovered.plants["lorenz"].t[-1], abs=0.01)
+    for row in ("time to target", "Kaiser's J", "solves (failures/fallbacks)"):
+        assert row in result.stdout, row
+    assert (figures / "controller_control.png").exists()
+
+
 # ------------------------------------------------------------------------- replay
 def test_replay_of_files_that_are_not_logs(tmp_path: Path) -> None:
     text = tmp_path / "notes.mcap"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+from pathlib import Path
 
 import numpy as np
 
@@ -31,3 +32,23 @@ def test_replayed_summary_uses_the_logged_model(short_run: ShortRun) -> None:
     assert summary["models"]["model"]["K"] == 6
     assert summary["controllers"]["controller"]["solver"]["solves"] == 50
     assert replay.analysis["model"]["transition_matrix"]
+
+
+def test_control_figure_names_the_inputs(tmp_path, monkeypatch) -> None:
+    """The control figure labels the input axis with the FMU's input names, not "u"."""
+    from matplotlib.figure import Figure
+
+    from crm_cosim.report import write_plots
+
+    labels: dict[str, list[str]] = {}
+
+    def keep_labels(fig, path, **kwargs):
+        labels[Path(path).name] = [ax.get_ylabel() for ax in fig.axes]
+        Path(path).write_bytes(b"")
+
+    monkeypatch.setattr(Figure, "savefig", keep_labels)
+    t = np.linspace(0.0, 1.0, 11)
+    control = {"t": t, "X": np.zeros((11, 2)), "U": np.zeros((11, 2)),
+               "features": ["C_L", "C_D"], "inputs": ["jet", "flap"]}
+    write_plots(tmp_path, models={}, data={}, analysis={}, controls={"controller": control})
+    assert labels["controller_control.png"] == ["C_L", "C_D", "jet, flap"]
