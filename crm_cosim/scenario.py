@@ -32,6 +32,7 @@ from pydantic import (
     model_validator,
 )
 
+from crm_cosim.cosim import fmi
 from crm_cosim.errors import ScenarioError
 
 
@@ -896,14 +897,18 @@ def plant_variables(scenario: Scenario) -> dict[str, dict[str, Any]]:
         by_causality: dict[str, list[str]] = {}
         for variable in description.modelVariables:
             by_causality.setdefault(variable.causality or "local", []).append(variable.name)
-        settable = {v.name for v in description.modelVariables
-                    if v.causality in ("parameter", "input")
-                    or (v.initial in ("exact", "approx") and v.variability != "constant"
-                        and v.causality != "independent")}
+        # the plant's own defaults: scalar floating-point inputs and outputs
+        by_causality["input"] = [v.name for v in fmi.default_io(
+            description.modelVariables, "input", version)]
+        by_causality["output"] = [v.name for v in fmi.default_io(
+            description.modelVariables, "output", version)]
         result[plant.name] = {"path": path, "fmi_version": version,
-                              "variables": by_causality, "settable": settable,
+                              "variables": by_causality,
+                              "settable": set(fmi.settable_names(description.modelVariables)),
                               "all": {v.name for v in description.modelVariables},
-                              "types": {v.name: v.type for v in description.modelVariables}}
+                              "types": {v.name: v.type for v in description.modelVariables},
+                              "model_variables": {v.name: v for v in
+                                                  description.modelVariables}}
     return result
 
 
@@ -943,13 +948,25 @@ def check_plant_variables(scenario: Scenario) -> dict[str, dict[str, Any]]:
         inputs = variables.get("input", [])
         outputs = variables.get("output", [])
         settable = info[plant.name]["settable"]
-        for field, allowed, what in (("inputs", inputs, "input"),
-                                     ("outputs", outputs + variables.get("local", []), "output")):
+        described = info[plant.name].get("model_variables")
+        for field, what in (("inputs", "input"), ("outputs", "output")):
             for name in getattr(plant, field) or []:
-                if name not in allowed:
+                if described is None:  # a replayed log: its columns are its outputs
+                    allowed = inputs if what == "input" else outputs
+                    problem = None if name in allowed else "unknown"
+                elif name not in described:
+                    problem = "unknown"
+                else:  # the plant's own rule (fmi.io_problem), so validate agrees with run
+                    problem = fmi.io_problem(described[name], what,
+                                             info[plant.name]["fmi_version"])
+                if problem == "unknown":
+                    allowed = inputs if what == "input" else outputs
                     raise _fail(scenario, f"plants[{index}].{field}",
                                 f"unknown {what} variable {name!r} of {plant.source} (has: "
                                 f"{', '.join(allowed) or 'none'})")
+                if problem:
+                    raise _fail(scenario, f"plants[{index}].{field}",
+                                f"{what} {name!r} of {plant.source} {problem}")
         for field in ("parameters", "start_values"):
             for name in getattr(plant, field):
                 if name not in settable:

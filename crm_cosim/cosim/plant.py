@@ -33,11 +33,10 @@ from typing import Any
 
 import numpy as np
 
+from crm_cosim.cosim import fmi
 from crm_cosim.cosim.protocols import PlantInfo
 from crm_cosim.errors import FMUError, PlantError
 
-_REAL_TYPES_2 = ("Real",)
-_REAL_TYPES_3 = ("Float64",)
 _STATUS = {0: "ok", 1: "warning", 2: "discard", 3: "error", 4: "fatal", 5: "pending"}
 _ERROR, _FATAL = 3, 4
 #: FMUs that returned fatal: FMI forbids any further call (not even freeInstance), and
@@ -391,41 +390,30 @@ class FMUPlant(Plant):
         self._model_identifier = interface.modelIdentifier
         self.name = name or md.modelName
         self._variables = {v.name: v for v in md.modelVariables}
-        real_types = _REAL_TYPES_3 if self._fmi3 else _REAL_TYPES_2
+        version = md.fmiVersion
 
-        def pick(requested: Sequence[str] | None, causality: str, what: str) -> list[Any]:
+        def pick(requested: Sequence[str] | None, what: str) -> list[Any]:
             if requested is None:
-                return [v for v in md.modelVariables
-                        if v.causality == causality and v.type in real_types
-                        and not getattr(v, "dimensions", None)]
+                return fmi.default_io(md.modelVariables, what, version)
             chosen = []
-            candidates = [v.name for v in md.modelVariables if v.causality == causality]
             for var_name in requested:
                 variable = self._variables.get(var_name)
-                ok = variable is not None and (variable.causality == causality or (
-                    what == "output" and variable.causality in ("local", "parameter",
-                                                                "calculatedParameter")))
-                if not ok:
+                if variable is None:
+                    candidates = [v.name for v in md.modelVariables if v.causality == what]
                     raise FMUError(f"{label} has no {what} named {var_name!r}; {what}s: "
                                    f"{', '.join(candidates) or '(none)'}")
-                if variable.type not in real_types:
-                    raise FMUError(f"{label}: {what} {var_name!r} is {variable.type}; only "
-                                   f"{'/'.join(real_types)} variables can be {what}s")
-                if getattr(variable, "dimensions", None):
-                    raise FMUError(f"{label}: {what} {var_name!r} is an array; only scalar "
-                                   f"variables can be {what}s")
+                problem = fmi.io_problem(variable, what, version)
+                if problem:
+                    raise FMUError(f"{label}: {what} {var_name!r} {problem}")
                 chosen.append(variable)
             return chosen
 
-        self._input_vars = pick(inputs, "input", "input")
-        self._output_vars = pick(outputs, "output", "output")
+        self._input_vars = pick(inputs, "input")
+        self._output_vars = pick(outputs, "output")
         self.input_names = tuple(v.name for v in self._input_vars)
         self.output_names = tuple(v.name for v in self._output_vars)
         self.parameters = dict(parameters or {})
-        settable = [v.name for v in md.modelVariables
-                    if v.causality in ("parameter", "structuralParameter", "input")
-                    or (v.start is not None and v.causality != "independent"
-                        and v.initial in (None, "exact", "approx"))]
+        settable = fmi.settable_names(md.modelVariables)
         for key in self.parameters:
             if key not in settable:
                 raise FMUError(f"{label} has no parameter or start value named {key!r}; "

@@ -131,9 +131,9 @@ def test_missing_required_key() -> None:
     assert "phases[0].duration: missing required key" in message
 
 
-def test_phase_needs_exactly_one_driver() -> None:
+def test_phase_has_at_most_one_driver() -> None:
     message = error_of(["phases[0].controller='controller'"])
-    assert "phases[0]: give exactly one of 'excitation' or 'controller'" in message
+    assert "phases[0]: give 'excitation' or 'controller', not both" in message
 
 
 def test_nested_target_error_names_the_full_path() -> None:
