@@ -25,6 +25,16 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"crm-cosim: error: {where}{message} (see '{self.prog} --help')\n")
 
 
+def _scenario_arguments(parser: argparse.ArgumentParser) -> None:
+    """The scenario file and its ``--set`` overrides (``run`` and ``validate``)."""
+    parser.add_argument("scenario", help="scenario TOML file (see scenarios/)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[],
+                        metavar="KEY=VALUE",
+                        help="override a scenario value, KEY a dotted path, VALUE in TOML "
+                             "syntax (e.g. model.n_clusters=8, "
+                             "'phases.train.duration=5.0'); repeatable")
+
+
 def _build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="crm-cosim",
@@ -32,19 +42,21 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True)
 
-    run = sub.add_parser("run", help="run a scenario: excite, identify, validate, control")
-    run.add_argument("scenario", help="scenario TOML file")
-    run.add_argument("--set", dest="overrides", action="append", default=[],
-                     metavar="KEY=VALUE", help="override a scenario value (repeatable)")
+    run = sub.add_parser("run", help="run a scenario: excite, identify, validate, control",
+                         description="Run every phase of a scenario, print the summary and "
+                                     "write one MCAP log.")
+    _scenario_arguments(run)
     run.add_argument("--log", help="MCAP log path (default: the scenario's, or logs/)")
     run.add_argument("--plots", metavar="DIR", help="write PNG figures into DIR")
     run.add_argument("--quiet", action="store_true", help="no progress bars")
     run.add_argument("--no-record", action="store_true", help="do not write an MCAP log")
 
-    validate = sub.add_parser("validate", help="check a scenario file without running it")
-    validate.add_argument("scenario")
-    validate.add_argument("--set", dest="overrides", action="append", default=[],
-                          metavar="KEY=VALUE")
+    validate = sub.add_parser(
+        "validate", help="check a scenario file without running it",
+        description="Check a scenario file: its keys and values, the references between "
+                    "phases, models and controllers, and every FMU it names (the file, its "
+                    "binary for this platform, the variables). Nothing is run or written.")
+    _scenario_arguments(validate)
 
     replay = sub.add_parser("replay", help="summarise, analyse, refit and plot a recorded run")
     replay.add_argument("log", help="MCAP log of a run")

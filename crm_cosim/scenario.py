@@ -504,6 +504,53 @@ _UNION_TAGS = ("schroeder", "cubic_sine", "sine", "chirp", "prbs", "constant", "
                "cluster", "feature_goal", "lobe", "hopping", "flipper", "str", "list[str]")
 
 
+def _number(value: Any) -> str:
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+#: the schema library's error kinds in our words ("expected ..."), by pydantic error type
+_EXPECTED = {
+    "greater_than": lambda c: f"expected a number > {_number(c['gt'])}",
+    "greater_than_equal": lambda c: f"expected a number >= {_number(c['ge'])}",
+    "less_than": lambda c: f"expected a number < {_number(c['lt'])}",
+    "less_than_equal": lambda c: f"expected a number <= {_number(c['le'])}",
+    "int_type": lambda c: "expected an integer",
+    "int_parsing": lambda c: "expected an integer",
+    "int_from_float": lambda c: "expected an integer",
+    "float_type": lambda c: "expected a number",
+    "float_parsing": lambda c: "expected a number",
+    "bool_type": lambda c: "expected true or false",
+    "bool_parsing": lambda c: "expected true or false",
+    "string_type": lambda c: "expected a string",
+    "list_type": lambda c: "expected a list",
+    "tuple_type": lambda c: "expected a list",
+    "dict_type": lambda c: "expected a table",
+    "model_type": lambda c: "expected a table",
+    "model_attributes_type": lambda c: "expected a table",
+    "literal_error": lambda c: f"expected {c['expected']}",
+    "too_short": lambda c: f"expected at least {c['min_length']} "
+                           f"item{'s' if c['min_length'] != 1 else ''}",
+    "too_long": lambda c: f"expected at most {c['max_length']} "
+                          f"item{'s' if c['max_length'] != 1 else ''}",
+    "string_too_short": lambda c: f"expected at least {c['min_length']} "
+                                  f"character{'s' if c['min_length'] != 1 else ''}",
+    "string_too_long": lambda c: f"expected at most {c['max_length']} characters",
+    "string_pattern_mismatch": lambda c: f"expected a name matching {c['pattern']}",
+}
+
+
+def _expectation(error: dict[str, Any]) -> str:
+    """What the key expected, in our words (not the schema library's)."""
+    wording = _EXPECTED.get(error["type"])
+    if wording is not None:
+        try:
+            return wording(error.get("ctx") or {})
+        except KeyError:
+            pass
+    message = re.sub(r"^(Value error|Assertion failed), ", "", str(error["msg"]))
+    return re.sub(r"^Input should be ", "expected ", message)
+
+
 def _describe(error: dict[str, Any]) -> str:
     kind = error["type"]
     given = error.get("input")
@@ -511,8 +558,7 @@ def _describe(error: dict[str, Any]) -> str:
         return "unknown key"
     if kind == "missing":
         return "missing required key"
-    message = str(error["msg"])
-    message = re.sub(r"^(Value error|Assertion failed), ", "", message)
+    message = _expectation(error)
     if kind == "union_tag_invalid":
         context = error.get("ctx", {})
         return (f"expected {context.get('discriminator', 'a tag')} to be one of "
@@ -545,9 +591,7 @@ def _union_message(key: str, branches: list[dict[str, Any]], depth: int) -> str:
         return f"{_key_path(loc, _UNION_TAGS)}: {_describe(deepest)}"
     expected: list[str] = []
     for branch in branches:
-        text = str(branch["msg"]).split(",")[0]
-        text = re.sub(r"^Input should be ", "", text)
-        text = re.sub(r"^(greater|less) than", r"a number \1 than", text)
+        text = re.sub(r"^expected ", "", _expectation(branch).split(",")[0])
         if text not in expected:
             expected.append(text)
     return f"{key}: expected {' or '.join(expected)} (got {branches[0].get('input')!r})"
@@ -927,8 +971,11 @@ def resolve_variable(name: str, io_names: Mapping[str, Sequence[Sequence[str]]],
         return plant, names.index(variable)
     owners = [p for p, names in io_names.items() if name in names[which]]
     if not owners:
-        raise ValueError(f"unknown {what} variable {name!r} (expected 'plant.variable' "
-                         f"naming a plant {what})")
+        single = len(io_names) == 1
+        known = [v if single else f"{p}.{v}" for p, names in io_names.items()
+                 for v in names[which]]
+        raise ValueError(f"unknown {what} variable {name!r} ({what}s: "
+                         f"{', '.join(known) or 'none'})")
     if len(owners) > 1:
         raise ValueError(f"{what} {name!r} is ambiguous (plants {', '.join(owners)}): write "
                          f"'plant.{name}'")

@@ -14,12 +14,16 @@ SOURCE = str(FIXED_POINT)
 #: (overrides, parts of the expected line); each a different kind of mistake
 CASES = {
     "unknown key": (["model.n_clusterz=3"], ["unknown key 'n_clusterz' in model"]),
+    "not positive": (["step_size=0"], ["step_size: expected a number > 0 (got 0)"]),
+    "not an integer": (["model.n_init=1.5"], ["model.n_init: expected an integer (got 1.5)"]),
+    "not a choice": (['controller.solver="fmincon"'],
+                     ["controller.solver: expected 'sqp' or 'ipopt' (got 'fmincon')"]),
     "unknown top-level key": (["colour=1"], ["unknown key 'colour'"]),
-    "wrong type": (["step_size=abc"], ["step_size: Input should be a valid number",
+    "wrong type": (["step_size=abc"], ["step_size: expected a number",
                                        "(got 'abc')"]),
     "wrong type in a union": (["model.n_clusters=0"],
-                              ["model.n_clusters: expected a number greater than 0 or "
-                               "'auto' (got 0)"]),
+                              ["model.n_clusters: expected a number > 0 or 'auto' "
+                               "(got 0)"]),
     "bad item in a matrix": (['controller.Q=[[1, "a"]]'], ["controller.Q[0][1]: "]),
     "unknown signal type": (['phases.train.excitation={type = "noise"}'],
                             ["phases[0].excitation: expected 'type' to be one of"]),
@@ -70,8 +74,7 @@ CASES = {
     "--set of a value that is not TOML": (["controller.target={kind=}"],
                                           ["--set 'controller.target={kind=}': the value is "
                                            "not valid TOML"]),
-    "seed out of range": (["seeds.model=-1"], ["seeds.model: Input should be greater than or "
-                                               "equal to 0 (got -1)"]),
+    "seed out of range": (["seeds.model=-1"], ["seeds.model: expected a number >= 0 (got -1)"]),
     "--set of a list index out of range": (["phases[5].duration=1"],
                                            ["phases[5]: no list item '5' (give an index 0..2 "
                                             "or a name)"]),
@@ -83,6 +86,7 @@ def test_bad_scenario_is_one_line_with_exit_2(case: str) -> None:
     overrides, parts = CASES[case]
     result = cli("validate", SOURCE, *sets(*overrides))
     line = one_error_line(result, 2, *parts)
+    assert "Input should" not in line and "String should" not in line  # our words
     if not case.startswith("--set"):
         assert line.startswith(f"crm-cosim: error: {SOURCE}: "), line
     assert result.stdout == ""

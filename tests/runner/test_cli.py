@@ -238,3 +238,23 @@ def test_no_record_writes_no_log(tmp_path: Path) -> None:
         timeout=120)
     assert result.returncode == 0, result.stderr
     assert "log:" not in result.stdout and not list(tmp_path.iterdir())
+
+
+def test_every_command_and_argument_has_help() -> None:
+    """``crm-cosim <command> --help`` explains every argument (validate had none)."""
+    import argparse
+
+    from crm_cosim.cli import _build_parser
+
+    def parsers(parser: argparse.ArgumentParser):
+        yield parser
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for child in action.choices.values():
+                    yield from parsers(child)
+
+    missing = [f"{parser.prog} {action.dest}" for parser in parsers(_build_parser())
+               for action in parser._actions
+               if not isinstance(action, argparse._SubParsersAction | argparse._HelpAction)
+               and not action.help]
+    assert missing == []

@@ -82,12 +82,12 @@ def test_unknown_top_level_key() -> None:
 
 def test_wrong_type() -> None:
     message = error_of(["step_size='fast'"])
-    assert "step_size: Input should be a valid number" in message and "'fast'" in message
+    assert "step_size: expected a number" in message and "'fast'" in message
 
 
 def test_out_of_range_value() -> None:
     message = error_of(["phases[0].excitation.period=-1"])
-    assert "phases[0].excitation.period: Input should be greater than 0 (got -1)" in message
+    assert "phases[0].excitation.period: expected a number > 0 (got -1)" in message
 
 
 def test_unknown_signal_type() -> None:
@@ -139,7 +139,7 @@ def test_phase_has_at_most_one_driver() -> None:
 def test_nested_target_error_names_the_full_path() -> None:
     message = error_of(["controller.target={kind='flipper', then={kind='cluster', "
                         "cluster=-1}}"])
-    assert "controller.target.then.cluster: Input should be greater than or equal to 0" \
+    assert "controller.target.then.cluster: expected a number >= 0" \
         in message
 
 
@@ -268,4 +268,4 @@ def test_flipper_target_needs_a_cluster_to_steer_to() -> None:
 def test_error_inside_a_sum_signal_names_the_term() -> None:
     message = error_of(["phases[0].excitation={type='sum', terms=[{type='sine', "
                         "amplitude='a'}]}"])
-    assert "phases[0].excitation.terms[0].amplitude: Input should be a valid number" in message
+    assert "phases[0].excitation.terms[0].amplitude: expected a number" in message
