@@ -109,9 +109,9 @@ def solver_speed(cells: int, threads: int, streaming: bool, steps: int = 200,
 
 def scenario_wall_time(path: Path) -> float:
     """Wall time of one run of a scenario (no log written)."""
-    from crm_cosim.experiment import run_scenario
     from crm_cosim.flow.plate import PlateConfig, developed_flow
     from crm_cosim.fmus import built_in_fmu
+    from crm_cosim.runner.run import run_scenario
     from crm_cosim.scenario import load_scenario
 
     scenario = load_scenario(path)

@@ -20,8 +20,8 @@ import numpy as np
 from mcap.reader import make_reader
 
 from crm_cosim.cosim.protocols import PlantInfo, RunInfo
-from crm_cosim.experiment import run_scenario
 from crm_cosim.recording import MCAPRecorder, read_log
+from crm_cosim.runner.run import run_scenario
 from crm_cosim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -1,6 +1,6 @@
 """Command-line interface: argument parsing and error reporting only.
 
-Every command's work lives elsewhere (``experiment``, ``replay``, ``fmus``); here a
+Every command's work lives in :mod:`crm_cosim.commands`; here a
 :class:`~crm_cosim.errors.CrmCosimError` becomes one line on stderr and an exit code:
 0 success, 1 run failed, 2 bad scenario or usage, 130 interrupted.
 """
@@ -8,12 +8,12 @@ Every command's work lives elsewhere (``experiment``, ``replay``, ``fmus``); her
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 from collections.abc import Sequence
 from typing import NoReturn
 
 from crm_cosim.errors import CrmCosimError
+from crm_cosim.interrupts import ignore_further_interrupts
 
 
 class _Parser(argparse.ArgumentParser):
@@ -78,30 +78,14 @@ def _build_parser() -> argparse.ArgumentParser:
 
 
 def _dispatch(args: argparse.Namespace) -> int:
+    from crm_cosim import commands
+
     if args.command == "fmu":
-        from crm_cosim import fmus
-
         if args.fmu_command == "build":
-            return fmus.build_command(args.names, force=args.force)
-        return fmus.info_command(args.fmu)
-    if args.command == "replay":
-        from crm_cosim import replay
-
-        return replay.replay_command(args)
-    from crm_cosim import experiment
-
-    if args.command == "validate":
-        return experiment.validate_command(args)
-    return experiment.run_command(args)
-
-
-def ignore_further_interrupts() -> None:
-    """The command is already stopping: more Ctrl-C presses must not turn the exit into a
-    traceback or a death by SIGINT."""
-    try:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-    except ValueError:  # not the main thread
-        pass
+            return commands.fmu_build_command(args.names, force=args.force)
+        return commands.fmu_info_command(args.fmu)
+    return {"replay": commands.replay_command, "validate": commands.validate_command,
+            "run": commands.run_command}[args.command](args)
 
 
 def _silence_stdout() -> None:

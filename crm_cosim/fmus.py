@@ -29,11 +29,11 @@ import subprocess
 import sys
 import tempfile
 import zipfile
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from crm_cosim.errors import FMUBuildError, FMUError, UsageError
+from crm_cosim.errors import FMUBuildError, UsageError
 
 Builder = Callable[["BuiltInFMU", str, Path], None]
 """Builds ``spec`` for an FMI version (``"2.0"`` or ``"3.0"``) into the given ``.fmu`` path."""
@@ -178,15 +178,6 @@ def built_in_fmu(name: str, fmi_version: str = "2.0", kind: str | None = None,
     if force or is_stale(name, version):
         _build(spec, version, target)
     return target
-
-
-def resolve_fmu(path_or_name: str | Path, fmi_version: str = "2.0") -> Path:
-    """A built-in FMU's path (built if needed) when ``path_or_name`` is a registered name
-    and no such file exists, else ``path_or_name`` as a path (checked when loaded)."""
-    path = Path(path_or_name)
-    if str(path_or_name) in _REGISTRY and not path.exists():
-        return built_in_fmu(str(path_or_name), fmi_version)
-    return path
 
 
 def _build(spec: BuiltInFMU, version: str, target: Path) -> None:
@@ -373,34 +364,3 @@ register_fmu(BuiltInFMU(
 
 
 # ---- command-line entry points ------------------------------------------------------
-
-
-def build_command(names: Iterable[str], force: bool = False) -> int:
-    """``crm-cosim fmu build [NAMES] [--force]``: build the built-in FMUs (default all)."""
-    selected = list(names) or list(registered_fmus())
-    for name in selected:
-        spec = get_fmu_spec(name)
-        for version in sorted(spec.kinds):
-            stale = force or is_stale(name, version)
-            path = built_in_fmu(name, version, force=force)
-            state = "built" if stale else "up to date"
-            kinds = "+".join(spec.kinds[version])
-            print(f"{name} FMI {version} ({kinds}): {state}: {path}")
-    return 0
-
-
-def info_command(path_or_name: str) -> int:
-    """``crm-cosim fmu info <file.fmu | name>``: print an FMU's interface."""
-    from crm_cosim.cosim.plant import describe_fmu
-
-    path = Path(path_or_name)
-    if path_or_name in _REGISTRY and not path.exists():
-        paths = [built_in_fmu(path_or_name, version)
-                 for version in sorted(get_fmu_spec(path_or_name).kinds)]
-    elif not path.exists():
-        raise FMUError(f"FMU not found: {path} (nor a built-in FMU: "
-                       f"{', '.join(registered_fmus())})")
-    else:
-        paths = [path]
-    print("\n\n".join(describe_fmu(p) for p in paths))
-    return 0

@@ -894,7 +894,7 @@ def plant_variables(scenario: Scenario) -> dict[str, dict[str, Any]]:
 
     Raises :class:`ScenarioError` for a missing or unreadable FMU.
     """
-    from crm_cosim.cosim.plant import missing_binary, read_fmu
+    from crm_cosim.cosim.fmi import missing_binary, read_fmu
     from crm_cosim.errors import FMUError
 
     result: dict[str, dict[str, Any]] = {}
@@ -985,7 +985,7 @@ def resolve_variable(name: str, io_names: Mapping[str, Sequence[Sequence[str]]],
 def check_plant_variables(scenario: Scenario) -> dict[str, dict[str, Any]]:
     """Every variable the scenario names exists in its plant's modelDescription (and every
     parameter or start value has a value of the variable's type)."""
-    from crm_cosim.cosim.plant import start_value_setter
+    from crm_cosim.cosim.fmi import start_value_setter
 
     info = plant_variables(scenario)
     io_names: dict[str, tuple[list[str], list[str]]] = {}

@@ -17,6 +17,7 @@ import numpy as np
 from crm_cosim.control.mpc import ClusterMPC, MPCResult
 from crm_cosim.control.targets import ClusterMap, Target
 from crm_cosim.errors import ControllerError
+from crm_cosim.model.base import is_cluster_model
 from crm_cosim.model.dynamics import ControlModel
 
 if TYPE_CHECKING:  # the science does not import the co-simulation at run time
@@ -63,7 +64,7 @@ class MPCController:
             raise ControllerError(
                 f"MPCController: {len(self.inputs)} inputs {self.inputs} but the model has "
                 f"{self.mpc.n_inputs} inputs")
-        if clusters is None and hasattr(model, "centroids_"):
+        if clusters is None and is_cluster_model(model):
             clusters = ClusterMap.from_model(model, analysis)
         self.clusters = clusters
         self.target = target

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from crm_cosim.errors import ControllerError
+from crm_cosim.model.base import is_cluster_model
 
 
 @dataclass
@@ -115,7 +116,7 @@ class ClusterMap:
         """Build from a fitted cluster model (``centroids_``, ``assign``) and optionally its
         cluster analysis (an object with ``transition_matrix``/``communities``/``flippers``
         attributes or such a dict)."""
-        if not hasattr(model, "centroids_"):
+        if not is_cluster_model(model):
             raise ControllerError(
                 f"{type(model).__name__} has no clusters (centroids_): cluster targets need "
                 "a fitted cluster regression model"

@@ -1,31 +1,28 @@
-"""Co-simulation: FMU plants, log-replay plants, the lockstep orchestrator."""
+"""Co-simulation: FMU plants, log-replay plants, the lockstep orchestrator.
 
-from crm_cosim.cosim.observers import Trajectory, TrajectoryRecorder
-from crm_cosim.cosim.orchestrator import Orchestrator, PhaseResult
-from crm_cosim.cosim.plant import FMUPlant, Plant, ReplayPlant, describe_fmu, read_fmu
-from crm_cosim.cosim.protocols import (
-    Controller,
-    Event,
-    Observer,
-    PlantInfo,
-    RunContext,
-    RunInfo,
-)
+The names below are imported lazily (PEP 562), so that ``crm_cosim.cosim.fmi`` (all a
+scenario check needs) can be imported without loading the plants and FMPy's runtime.
+"""
 
-__all__ = [
-    "Controller",
-    "Event",
-    "FMUPlant",
-    "Observer",
-    "Orchestrator",
-    "PhaseResult",
-    "Plant",
-    "PlantInfo",
-    "ReplayPlant",
-    "RunContext",
-    "RunInfo",
-    "Trajectory",
-    "TrajectoryRecorder",
-    "describe_fmu",
-    "read_fmu",
-]
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_HOMES = {
+    "Trajectory": "observers", "TrajectoryRecorder": "observers",
+    "Orchestrator": "orchestrator", "PhaseResult": "orchestrator",
+    "FMUPlant": "plant", "Plant": "plant", "ReplayPlant": "plant",
+    "describe_fmu": "fmi", "read_fmu": "fmi",
+    "Controller": "protocols", "Event": "protocols", "Observer": "protocols",
+    "PlantInfo": "protocols", "RunContext": "protocols", "RunInfo": "protocols",
+}
+
+__all__ = sorted(_HOMES)
+
+
+def __getattr__(name: str) -> Any:
+    home = _HOMES.get(name)
+    if home is None:
+        raise AttributeError(f"module 'crm_cosim.cosim' has no attribute {name!r}")
+    return getattr(importlib.import_module(f"crm_cosim.cosim.{home}"), name)

@@ -1,6 +1,13 @@
-"""What an FMU's model description allows: the one rule for each question a scenario check
-and a plant both ask (which variables can be set before initialisation, which can be read
-as outputs, which can be driven as inputs).  Pure functions of FMPy's ``ModelVariable``.
+"""Reading FMUs and what their model description allows.
+
+Reading: :func:`read_fmu` (an ``.fmu`` file or an extracted folder → its model
+description, with one-line errors), :func:`missing_binary`, :func:`describe_fmu` (``crm-cosim
+fmu info``), :func:`start_value_setter` (a scenario value → the FMI setter of its type).
+
+Rules: the one rule for each question a scenario check and a plant both ask (which
+variables can be set before initialisation, which can be read as outputs, which can be
+driven as inputs), pure functions of FMPy's ``ModelVariable``; the scenario checks use
+this module only, never the plant.
 
 The rules follow the FMI standard (FMI 2.0.4 section 2.2.7, FMI 3.0 section 2.4.7):
 ``fmi2Set*``/``fmi3Set*`` before initialisation is allowed for variables that are not
@@ -12,7 +19,13 @@ variable, time), so it cannot be set.
 
 from __future__ import annotations
 
+import zipfile
+from pathlib import Path
 from typing import Any
+
+import numpy as np
+
+from crm_cosim.errors import FMUError
 
 #: floating-point types a plant can exchange (FMI 2.0 / FMI 3.0)
 REAL_TYPES = {"2": ("Real",), "3": ("Float64",)}
@@ -60,3 +73,156 @@ def default_io(variables: Any, what: str, fmi_version: str) -> list[Any]:
     real_types = REAL_TYPES[fmi_version[:1]]
     return [v for v in variables if v.causality == what and v.type in real_types
             and not getattr(v, "dimensions", None)]
+
+
+# ---- reading FMUs ---------------------------------------------------------------------
+def read_fmu(path: str | Path) -> tuple[Path, Any]:
+    """Resolve ``path`` and read its model description, with one-line errors for a missing
+    file, a file that is not an FMU and an unreadable ``modelDescription.xml``."""
+    from fmpy import read_model_description
+
+    fmu = Path(path).expanduser()
+    if not fmu.exists():
+        raise FMUError(f"FMU not found: {fmu}")
+    if fmu.is_dir():
+        if not (fmu / "modelDescription.xml").is_file():
+            raise FMUError(f"{fmu} is not an FMU: the folder has no modelDescription.xml")
+    else:
+        if not zipfile.is_zipfile(fmu):
+            raise FMUError(f"{fmu} is not an FMU: not a zip archive")
+        with zipfile.ZipFile(fmu) as archive:
+            if "modelDescription.xml" not in archive.namelist():
+                raise FMUError(f"{fmu} is not an FMU: no modelDescription.xml in the archive")
+    try:
+        description = read_model_description(str(fmu), validate=False)
+    except Exception as error:  # fmpy raises plain Exceptions for XML problems
+        raise FMUError(f"{fmu}: unreadable modelDescription.xml: "
+                       f"{' '.join(str(error).split())}") from None
+    return fmu, description
+
+
+def kinds(description: Any) -> tuple[str, ...]:
+    kinds = []
+    if description.coSimulation is not None:
+        kinds.append("CS")
+    if description.modelExchange is not None:
+        kinds.append("ME")
+    if getattr(description, "scheduledExecution", None) is not None:
+        kinds.append("SE")
+    return tuple(kinds)
+
+
+def _binary_platform(fmi_version: str) -> str:
+    import fmpy
+
+    return fmpy.platform if fmi_version.startswith("2") else fmpy.platform_tuple
+
+
+def _binary_files(fmu: Path) -> list[str]:
+    """Paths ``binaries/<platform>/<file>`` inside the FMU (zip or folder)."""
+    if fmu.is_dir():
+        binaries = fmu / "binaries"
+        if not binaries.is_dir():
+            return []
+        return [p.relative_to(fmu).as_posix() for p in binaries.rglob("*") if p.is_file()]
+    with zipfile.ZipFile(fmu) as archive:
+        return [n for n in archive.namelist() if n.startswith("binaries/") and
+                not n.endswith("/")]
+
+
+def _platforms(fmu: Path) -> list[str]:
+    """Platform folders that hold a binary, plus ``c-code`` when sources are included."""
+    found = sorted({name.split("/")[1] for name in _binary_files(fmu) if name.count("/") >= 2})
+    if fmu.is_dir():
+        has_sources = any((fmu / "sources").glob("*.c"))
+    else:
+        with zipfile.ZipFile(fmu) as archive:
+            has_sources = any(n.startswith("sources/") and n.endswith(".c")
+                              for n in archive.namelist())
+    return found + (["c-code"] if has_sources else [])
+
+
+def _has_binary(fmu: Path, platform: str, model_identifier: str) -> bool:
+    import fmpy
+
+    expected = f"binaries/{platform}/{model_identifier}{fmpy.sharedLibraryExtension}"
+    return expected in _binary_files(fmu)
+
+
+def missing_binary(fmu: Path, description: Any, kind: str) -> str | None:
+    """Why the FMU cannot run here as ``kind`` ("CS"/"ME") for lack of a binary
+    (``"has no binary for this platform (linux64); it has: c-code"``), or ``None``."""
+    interface = description.coSimulation if kind.upper() == "CS" else \
+        description.modelExchange
+    if interface is None:
+        return None
+    platform = _binary_platform(str(description.fmiVersion))
+    if _has_binary(fmu, platform, interface.modelIdentifier):
+        return None
+    return (f"has no binary for this platform ({platform}); it has: "
+            f"{', '.join(_platforms(fmu)) or 'no binaries'}")
+
+
+def _format_start(variable: Any) -> str:
+    return "" if variable.start is None else str(variable.start)
+
+
+def describe_fmu(path: str | Path) -> str:
+    """A human-readable summary of an FMU: version, kinds, platforms, variables."""
+    fmu, md = read_fmu(path)
+    lines = [
+        f"FMU:          {fmu}",
+        f"model:        {md.modelName}" + (f" ({md.description})" if md.description else ""),
+        f"FMI version:  {md.fmiVersion}",
+        f"kinds:        {', '.join(kinds(md)) or '(none)'}",
+        f"generated by: {md.generationTool or '-'}",
+        f"platforms:    {', '.join(_platforms(fmu)) or '(none)'}",
+        f"states:       {md.numberOfContinuousStates}, event indicators: "
+        f"{md.numberOfEventIndicators}",
+    ]
+    if md.defaultExperiment is not None:
+        de = md.defaultExperiment
+        lines.append(f"default experiment: start={de.startTime} stop={de.stopTime} "
+                     f"step={de.stepSize} tolerance={de.tolerance}")
+    groups = [("inputs", lambda v: v.causality == "input"),
+              ("outputs", lambda v: v.causality == "output"),
+              ("parameters", lambda v: v.causality in ("parameter", "structuralParameter"))]
+    for title, keep in groups:
+        selected = [v for v in md.modelVariables if keep(v)]
+        lines.append(f"{title} ({len(selected)}):")
+        for v in selected:
+            unit = f" [{v.unit}]" if getattr(v, "unit", None) else ""
+            start = _format_start(v)
+            start_text = f" = {start}" if start else ""
+            desc = f"  {v.description}" if v.description else ""
+            lines.append(f"  {v.name}: {v.type}{unit}{start_text}  ({v.variability}){desc}")
+    return "\n".join(lines)
+
+
+# ---- the FMU plant --------------------------------------------------------------------
+
+
+def _exact_int(value: Any) -> int:
+    """``value`` as an int, refusing fractional numbers (``2.5`` is not an Integer)."""
+    number = int(value)
+    if isinstance(value, float) and number != value:
+        raise ValueError(value)
+    return number
+
+
+def start_value_setter(kind: str, value: Any, fmi3: bool = False) -> tuple[str, Any]:
+    """The FMPy setter name and the converted value for a parameter or start value of FMI
+    type ``kind``; raises ``TypeError``/``ValueError`` for a value of the wrong type."""
+    if kind in ("Real", "Float64", "Float32"):
+        if isinstance(value, bool | np.bool_):
+            raise TypeError(value)
+        return ("setReal" if kind == "Real" else f"set{kind}"), float(value)
+    if kind == "Boolean":
+        if not isinstance(value, bool | int | np.bool_):
+            raise TypeError(value)
+        return "setBoolean", bool(value)
+    if kind == "String":
+        return "setString", str(value)
+    if kind in ("Integer", "Enumeration"):
+        return ("setInteger" if not fmi3 else "setInt64"), _exact_int(value)
+    return f"set{kind}", _exact_int(value)

@@ -7,7 +7,6 @@ The FMU is a pythonfmu slave (``plate_fmu.py``) with a copy of the solver
 
 from __future__ import annotations
 
-import hashlib
 import shutil
 import tempfile
 import xml.etree.ElementTree as ET
@@ -17,15 +16,6 @@ from pathlib import Path
 from crm_cosim.errors import FMUBuildError
 
 HERE = Path(__file__).resolve().parent
-SOURCES = (HERE / "plate_fmu.py", HERE / "plate.py")
-
-
-def sources_digest() -> str:
-    """SHA-256 over the FMU sources (a stale-build check for registries)."""
-    digest = hashlib.sha256()
-    for path in SOURCES:
-        digest.update(path.read_bytes())
-    return digest.hexdigest()
 
 
 def _add_initial_unknowns(fmu: Path) -> None:

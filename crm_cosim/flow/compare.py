@@ -21,6 +21,7 @@ import numpy as np
 
 from crm_cosim.errors import CrmCosimError, LogError
 from crm_cosim.flow.analysis import shedding_statistics, upward_crossings
+from crm_cosim.model.base import is_cluster_model
 
 PAPER = {
     "plate_high_lift": "paper (flexible plate DNS): +79 % mean C_L at C_mu = 0.0057",
@@ -106,7 +107,7 @@ def plate_comparison(replay: Any, plant: str = "plate", model: str = "model",
         "cl_var_ratio": c["cl_var"] / b["cl_var"] if b["cl_var"] > 0 else float("nan"),
         "cd_var_ratio": c["cd_var"] / b["cd_var"] if b["cd_var"] > 0 else float("nan"),
     }
-    if fitted is not None and hasattr(fitted, "centroids_"):
+    if fitted is not None and is_cluster_model(fitted):
         centroids = np.asarray(fitted.centroids_)
         result["clusters"] = {"highest_lift": int(np.argmax(centroids[:, 0])),
                               "lowest_drag": int(np.argmin(centroids[:, 2])),
@@ -187,7 +188,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--plot")
     parser.add_argument("--json")
     args = parser.parse_args(argv)
-    from crm_cosim.replay import load_replay
+    from crm_cosim.runner.replay import load_replay
 
     try:
         replay = load_replay(args.log)

@@ -1,6 +1,7 @@
 """The cluster regression model, its analysis and the baselines (pure numpy/scipy/sklearn)."""
 
 from crm_cosim.model.analysis import ClusterAnalysis, analyze_clusters, transition_matrix
+from crm_cosim.model.base import ClusterModel, is_cluster_model
 from crm_cosim.model.baselines import CROM, DMDc, SINDYc
 from crm_cosim.model.crm import ClusterRegressionModel
 from crm_cosim.model.dynamics import (
@@ -13,6 +14,8 @@ from crm_cosim.model.selection import ClusterSelection, cluster_selection, pick_
 
 __all__ = [
     "CROM",
+    "ClusterModel",
+    "is_cluster_model",
     "ClusterAnalysis",
     "ClusterRegressionModel",
     "ClusterSelection",

@@ -23,6 +23,7 @@ from crm_cosim.errors import ModelError
 from crm_cosim.model import library as lib
 from crm_cosim.model._checks import as_matrix, inputs_matrix, thread_limit, uniform_step
 from crm_cosim.model.analysis import transition_matrix
+from crm_cosim.model.base import ClusterModel
 from crm_cosim.model.crm import (
     _min_range,
     default_feature_names,
@@ -40,11 +41,17 @@ class _Baseline:
         if not hasattr(self, "n_features_in_"):
             raise ModelError(f"this {type(self).__name__} is not fitted yet: call fit() first")
 
-    def _fit_data(self, X, U, t) -> tuple[np.ndarray, np.ndarray, float]:
+    def _fit_data(self, X, U, t, feature_names=None, input_names=None
+                  ) -> tuple[np.ndarray, np.ndarray, float]:
         X = as_matrix("X", X)
         U = inputs_matrix(U, X.shape[0])
         dt = uniform_step(t, X.shape[0])
+        feature_names = list(feature_names or default_feature_names(X.shape[1]))
+        input_names = list(input_names or default_input_names(U.shape[1]))
+        if len(feature_names) != X.shape[1] or len(input_names) != U.shape[1]:
+            raise ModelError("feature_names/input_names must have one name per column")
         self.n_features_in_, self.n_inputs_, self.dt_ = X.shape[1], U.shape[1], dt
+        self.feature_names_, self.input_names_ = feature_names, input_names
         return X, U, dt
 
     def _predict_data(self, x0, U, t) -> tuple[np.ndarray, np.ndarray, float]:
@@ -109,7 +116,8 @@ class SINDYc(_PolynomialBaseline):
         self.optimizer = optimizer
 
     def fit(self, X: np.ndarray, U: np.ndarray | None, t: np.ndarray,
-            X_dot: np.ndarray | None = None) -> SINDYc:
+            X_dot: np.ndarray | None = None, *, feature_names: list[str] | None = None,
+            input_names: list[str] | None = None) -> SINDYc:
         """Fit from features ``X`` (T, n), inputs ``U`` and uniform times ``t``."""
         if not isinstance(self.poly_order, int) or self.poly_order < 1:
             raise ModelError(f"poly_order must be an integer >= 1, got {self.poly_order!r}")
@@ -117,7 +125,7 @@ class SINDYc(_PolynomialBaseline):
             raise ModelError(f"optimizer must be one of {', '.join(OPTIMIZERS)}")
         if not (np.isfinite(self.threshold) and self.threshold >= 0):
             raise ModelError(f"threshold must be >= 0, got {self.threshold!r}")
-        X, U, dt = self._fit_data(X, U, t)
+        X, U, dt = self._fit_data(X, U, t, feature_names, input_names)
         if X_dot is not None:
             X_dot = as_matrix("X_dot", X_dot, n_columns=X.shape[1], n_rows=X.shape[0])
         elif X.shape[0] < 5:
@@ -128,7 +136,7 @@ class SINDYc(_PolynomialBaseline):
         V = (U - self.u_min_) / self.u_range_
         Z_dot = central_difference(Z, dt) if X_dot is None else X_dot / self.x_range_
         self.exponents_ = lib.monomial_exponents(Z.shape[1] + V.shape[1], self.poly_order)
-        names = default_feature_names(Z.shape[1]) + default_input_names(V.shape[1])
+        names = self.feature_names_ + self.input_names_
         self.library_terms_ = list(lib.term_names(self.exponents_, names))
         Theta = lib.evaluate(self.exponents_, np.concatenate([Z, V], axis=1))
         self.coefficients_ = fit_coefficients(Theta, Z_dot, self.optimizer, self.threshold)
@@ -147,7 +155,7 @@ class SINDYc(_PolynomialBaseline):
     def equations(self, precision: int = 3) -> list[str]:
         """The fitted right-hand sides as readable strings."""
         self._check_fitted()
-        names = default_feature_names(self.n_features_in_)
+        names = self.feature_names_
         out = []
         for i, name in enumerate(names):
             parts = [f"{c:.{precision}g}*{term}" if term != "1" else f"{c:.{precision}g}"
@@ -170,9 +178,10 @@ class DMDc(_PolynomialBaseline):
         self.affine = affine
 
     def fit(self, X: np.ndarray, U: np.ndarray | None, t: np.ndarray,
-            X_dot: np.ndarray | None = None) -> DMDc:
+            X_dot: np.ndarray | None = None, *, feature_names: list[str] | None = None,
+            input_names: list[str] | None = None) -> DMDc:
         """Fit the map from consecutive samples (``X_dot`` is not used by a discrete model)."""
-        X, U, dt = self._fit_data(X, U, t)
+        X, U, dt = self._fit_data(X, U, t, feature_names, input_names)
         n, m = X.shape[1], U.shape[1]
         Omega = np.concatenate([X[:-1], U[:-1]] + ([np.ones((X.shape[0] - 1, 1))]
                                                    if self.affine else []), axis=1)
@@ -191,7 +200,7 @@ class DMDc(_PolynomialBaseline):
                                              if self.affine else [])
         self.exponents_ = np.concatenate(rows, axis=0)
         self.coefficients_ = G.copy()
-        names = default_feature_names(n) + default_input_names(m)
+        names = self.feature_names_ + self.input_names_
         self.library_terms_ = list(lib.term_names(self.exponents_, names))
         self._compiled = None
         return self
@@ -206,7 +215,7 @@ class DMDc(_PolynomialBaseline):
             output_offset=np.zeros(n), dt=self.dt_, term_names=tuple(self.library_terms_))
 
 
-class CROM(_Baseline):
+class CROM(_Baseline, ClusterModel):
     """Cluster-based reduced-order model: a Markov chain over k-means clusters.
 
     Args:
@@ -222,11 +231,12 @@ class CROM(_Baseline):
         self.n_init = n_init
 
     def fit(self, X: np.ndarray, U: np.ndarray | None, t: np.ndarray,
-            X_dot: np.ndarray | None = None) -> CROM:
+            X_dot: np.ndarray | None = None, *, feature_names: list[str] | None = None,
+            input_names: list[str] | None = None) -> CROM:
         """Cluster ``X`` and count per-sample transitions (``U`` and ``X_dot`` unused)."""
         from sklearn.cluster import KMeans
 
-        X, _, _ = self._fit_data(X, U, t)
+        X, _, _ = self._fit_data(X, U, t, feature_names, input_names)
         self.n_inputs_ = None  # the Markov model has no input: any U (or None) is accepted
         K = self.n_clusters
         if not isinstance(K, int | np.integer) or K < 1:

@@ -36,6 +36,7 @@ from crm_cosim.errors import ModelError
 from crm_cosim.model import decomposition as decomp
 from crm_cosim.model import library as lib
 from crm_cosim.model._checks import as_matrix, inputs_matrix, thread_limit, uniform_step
+from crm_cosim.model.base import ClusterModel
 from crm_cosim.model.dynamics import CompiledDynamics, PolynomialDynamics
 from crm_cosim.model.regression import OPTIMIZERS, central_difference, fit_coefficients
 
@@ -64,7 +65,7 @@ def first_visit_order(labels: np.ndarray, n_clusters: int) -> np.ndarray:
     return np.concatenate([visited, unvisited]).astype(int)
 
 
-class ClusterRegressionModel:
+class ClusterRegressionModel(ClusterModel):
     """Cluster regression model of ``ẋ = f(x, u)`` from sampled trajectories.
 
     Args:
@@ -287,13 +288,27 @@ class ClusterRegressionModel:
         X = self.x_min_ + self.x_range_ * (W @ self._reconstruction.T)
         return X[0] if single else X
 
-    def assign(self, X: np.ndarray) -> np.ndarray | int:
-        """Nearest-centroid cluster number(s) of features ``X`` (normalised distance)."""
-        X, single = self._features(X)
+    def _nearest(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Nearest centroid of each row (T, n) and its normalised distance."""
         Xn = (X - self.x_min_) / self.x_range_
         d2 = np.sum((Xn[:, None, :] - self.centroids_normalized_[None]) ** 2, axis=-1)
         labels = np.argmin(d2, axis=1)
+        return labels, np.sqrt(d2[np.arange(len(X)), labels])
+
+    def assign(self, X: np.ndarray) -> np.ndarray | int:
+        """Nearest-centroid cluster number(s) of features ``X`` (normalised distance)."""
+        X, single = self._features(X)
+        labels, _ = self._nearest(X)
         return int(labels[0]) if single else labels
+
+    def state(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The cluster state of each row of ``X`` (T, n): labels (T,), cluster coefficients
+        (T, n, K) and the normalised distance to the nearest centroid (T,) (what the log's
+        ``/crm/state`` records)."""
+        X, _ = self._features(X)
+        labels, distance = self._nearest(X)
+        W = self.decompose(X).reshape(len(X), X.shape[1], self.n_clusters_)
+        return labels, W, distance
 
     # ------------------------------------------------------------------ dynamics
     def dynamics(self) -> PolynomialDynamics:

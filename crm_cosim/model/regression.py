@@ -29,6 +29,14 @@ def central_difference(A: np.ndarray, dt: float) -> np.ndarray:
     return D / (12.0 * dt)
 
 
+def second_order_difference(A: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Time derivative of the rows of ``A`` (T, d) by 2nd-order central differences (2nd
+    order one-sided at the ends; ``t`` may be non-uniform): the ``derivative =
+    "central2"`` alternative to :func:`central_difference`."""
+    return np.gradient(np.asarray(A, dtype=float), np.asarray(t, dtype=float), axis=0,
+                       edge_order=2)
+
+
 def fit_coefficients(Theta: np.ndarray, Y: np.ndarray, optimizer: str = "stlsq",
                      sparsity: float = 0.0, max_iter: int = 20) -> np.ndarray:
     """Ξ (n_terms, n_targets) minimising ``½‖Y − Θ Ξ‖² + λ‖Ξ‖₁`` column by column.

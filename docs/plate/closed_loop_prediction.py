@@ -14,7 +14,7 @@ import sys
 
 import numpy as np
 
-from crm_cosim.replay import load_replay
+from crm_cosim.runner.replay import load_replay
 
 
 def closed_loop_nrmse(path: str, horizons: tuple[int, ...] = (10, 20)) -> dict[int, np.ndarray]:

@@ -365,11 +365,8 @@ def test_signal_controller_blocks_equal_direct_evaluation():
 
 def test_trajectory_recorder_keeps_phases_apart(lorenz_fmi2):
     from crm_cosim.cosim import TrajectoryRecorder
-    from crm_cosim.fmus import resolve_fmu
-
-    assert resolve_fmu("lorenz") == lorenz_fmi2
     recorder = TrajectoryRecorder(capacity=16)  # forces the blocks to grow
-    plant = FMUPlant(resolve_fmu("lorenz"), "lorenz")
+    plant = FMUPlant(lorenz_fmi2, "lorenz")
     with Orchestrator([plant], DT, observers=[recorder]) as orchestrator:
         orchestrator.run_phase("train", 0.1, SignalController("u", TRAIN_SIGNAL))
         orchestrator.run_phase("test", 0.05, SignalController("u", Sine(1.0, 2.0)))

@@ -84,7 +84,8 @@ def test_replay_fit_scenario_fits_the_model_of_the_live_fmu_run(live_run, tmp_pa
     """plate_replay_fit (CSV log -> ReplayPlant -> runner fit) == fit on the live FMU run."""
     from pathlib import Path
 
-    from crm_cosim.experiment import fit_model, run_scenario
+    from crm_cosim.runner.fitting import fit_model
+    from crm_cosim.runner.run import run_scenario
     from crm_cosim.scenario import load_scenario
 
     path = Path(__file__).resolve().parents[2] / "scenarios" / "plate_replay_fit.toml"

@@ -33,9 +33,9 @@ def test_shortened_high_lift_run_and_comparison(tmp_path, monkeypatch):
     from mcap.reader import make_reader
 
     from crm_cosim.cli import main
-    from crm_cosim.experiment import run_scenario
-    from crm_cosim.replay import load_replay
-    from crm_cosim.report import format_summary
+    from crm_cosim.runner.replay import load_replay
+    from crm_cosim.runner.run import run_scenario
+    from crm_cosim.runner.summary import format_summary
     from crm_cosim.scenario import load_scenario
     from tests.runner.logcheck import check_log
 
@@ -90,8 +90,8 @@ def test_shortened_high_lift_run_and_comparison(tmp_path, monkeypatch):
 @pytest.mark.parametrize("name, target", [("plate_low_drag", "lowest_drag"),
                                           ("plate_hopping", None)])
 def test_shortened_low_drag_and_hopping_runs(tmp_path, name, target):
-    from crm_cosim.experiment import run_scenario
-    from crm_cosim.replay import load_replay
+    from crm_cosim.runner.replay import load_replay
+    from crm_cosim.runner.run import run_scenario
     from crm_cosim.scenario import load_scenario
 
     scenario = load_scenario(SCENARIOS / f"{name}.toml", overrides=SHORT)

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from crm_cosim.experiment import run_scenario
 from crm_cosim.recording import read_log
+from crm_cosim.runner.run import run_scenario
 from crm_cosim.scenario import load_scenario
 from tests.runner.logcheck import check_log
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from crm_cosim.experiment import InterruptGate
+from crm_cosim.interrupts import InterruptGate
 
 
 class _Orchestrator:
@@ -26,10 +26,10 @@ def test_in_a_phase_the_first_press_stops_at_the_next_step_and_a_burst_is_ignore
 
 
 def test_a_press_after_force_after_stops_a_hung_step_at_once(monkeypatch):
-    import crm_cosim.experiment as experiment
+    import crm_cosim.interrupts as interrupts
 
     clock = {"now": 100.0}
-    monkeypatch.setattr(experiment.time, "monotonic", lambda: clock["now"])
+    monkeypatch.setattr(interrupts.time, "monotonic", lambda: clock["now"])
     gate, orchestrator = InterruptGate(), _Orchestrator()
     gate.orchestrator = orchestrator
     gate.on_sigint(2, None)

@@ -11,7 +11,7 @@ import pytest
 
 from crm_cosim.recording import read_log
 from crm_cosim.recording.schemas import infer_schema, to_jsonable
-from crm_cosim.replay import load_replay
+from crm_cosim.runner.replay import load_replay
 from crm_cosim.scenario import load_scenario
 from tests.runner.conftest import FIXED_POINT, SHORT, ShortRun
 from tests.runner.logcheck import check_log

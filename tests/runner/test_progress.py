@@ -9,8 +9,10 @@ import numpy as np
 import pytest
 
 from crm_cosim.cosim.protocols import PlantInfo, RunInfo
-from crm_cosim.experiment import ProgressBars, build_signal, samples
 from crm_cosim.reference import TRAIN_SIGNAL
+from crm_cosim.runner.build import build_signal
+from crm_cosim.runner.data import samples
+from crm_cosim.runner.observers import ProgressBars
 from crm_cosim.scenario import load_scenario
 from tests.runner.conftest import FIXED_POINT
 
@@ -87,7 +89,7 @@ TINY = ["phases.train.duration=1.0", "phases.test.duration=0.1",
 @pytest.mark.parametrize("quiet", [False, True])
 def test_bars_are_drawn_on_a_terminal_unless_quiet(monkeypatch: pytest.MonkeyPatch,
                                                    quiet: bool) -> None:
-    from crm_cosim.experiment import run_scenario
+    from crm_cosim.runner.run import run_scenario
 
     terminal = _Terminal()
     monkeypatch.setattr(sys, "stderr", terminal)
@@ -106,7 +108,7 @@ def test_bars_are_drawn_on_a_terminal_unless_quiet(monkeypatch: pytest.MonkeyPat
 def test_default_log_names_are_time_stamped_and_never_reused(tmp_path, monkeypatch) -> None:
     import datetime as dt
 
-    from crm_cosim.experiment import default_log_path
+    from crm_cosim.runner.run import default_log_path
 
     monkeypatch.chdir(tmp_path)
     now = dt.datetime(2026, 12, 13, 6, 40, 0, tzinfo=dt.UTC)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from crm_cosim.replay import compare_with_log, load_replay, refit, replay_summary
+from crm_cosim.runner.replay import compare_with_log, load_replay, refit, replay_summary
 from tests.runner.conftest import ShortRun
 
 
@@ -38,7 +38,7 @@ def test_control_figure_names_the_inputs(tmp_path, monkeypatch) -> None:
     """The control figure labels the input axis with the FMU's input names, not "u"."""
     from matplotlib.figure import Figure
 
-    from crm_cosim.report import write_plots
+    from crm_cosim.runner.plots import write_plots
 
     labels: dict[str, list[str]] = {}
 

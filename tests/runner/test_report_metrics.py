@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from crm_cosim.report import control_summary
+from crm_cosim.runner.summary import control_summary
 
 
 def test_control_summary_by_hand():

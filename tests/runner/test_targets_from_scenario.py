@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from crm_cosim.control import targets
-from crm_cosim.experiment import build_controller, lobe_center
-from crm_cosim.replay import load_replay
+from crm_cosim.runner.build import build_controller, lobe_center
+from crm_cosim.runner.replay import load_replay
 from crm_cosim.scenario import load_scenario
 from tests.runner.conftest import FIXED_POINT, SHORT, ShortRun
 
@@ -64,7 +64,7 @@ def test_lobe_hopping_and_flipper_targets(fitted) -> None:
 
 def test_solver_options_reach_the_mpc_and_a_bad_one_names_the_controller(fitted) -> None:
     from crm_cosim.errors import ControllerError
-    from crm_cosim.experiment import TargetError
+    from crm_cosim.runner.build import TargetError
 
     model, analysis = fitted
     scenario = load_scenario(FIXED_POINT, overrides=[

@@ -8,15 +8,11 @@ import numpy as np
 
 from crm_cosim.control.excitation import Constant, SignalController
 from crm_cosim.cosim.orchestrator import Orchestrator
-from crm_cosim.experiment import (
-    SampleStore,
-    build_plants,
-    build_signal,
-    run_scenario,
-    start_recording,
-    unforced_baselines,
-)
-from crm_cosim.report import format_summary
+from crm_cosim.runner.baseline import start_recording, unforced_baselines
+from crm_cosim.runner.build import build_plants, build_signal
+from crm_cosim.runner.observers import SampleStore
+from crm_cosim.runner.run import run_scenario
+from crm_cosim.runner.summary import format_summary
 from crm_cosim.scenario import check_plant_variables, load_scenario
 
 from .conftest import FIXED_POINT, SHORT

@@ -1,44 +1,102 @@
-"""Summaries and figures of a run, from arrays (a live run or a log read back).
-
-Everything here is pure numpy (and matplotlib for the figures): the experiment and the
-replay hand in arrays and fitted models, so that a run's summary and the summary of its
-log are computed by the same code.
-"""
+"""The run summary from arrays (the same for a live run and a replayed log) and its table."""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from crm_cosim.control import metrics as control_metrics
-from crm_cosim.errors import UsageError
+from crm_cosim.model.base import is_cluster_model
+from crm_cosim.runner.data import control_windows, model_columns, model_data
+from crm_cosim.runner.fitting import model_summary
+from crm_cosim.scenario import (
+    Scenario,
+)
 
-# ---------------------------------------------------------------------------- metrics
 
+def summarize(scenario: Scenario, store_arrays: dict[str, tuple[np.ndarray, np.ndarray,
+                                                                 np.ndarray]],
+              names: dict[str, tuple[tuple[str, ...], tuple[str, ...]]],
+              phases: list[tuple[str, float, float | None]], models: dict[str, Any],
+              tests: dict[str, dict[str, Any]], mpc: dict[str, dict[str, np.ndarray]],
+              status: str,
+              unforced: dict[tuple[float, float], dict[str, tuple[np.ndarray, ...]]] | None
+              = None) -> dict[str, Any]:
+    """The run summary from arrays (the same for a live run and a replayed log).
 
-def prediction_metrics(model: Any, t: np.ndarray, X: np.ndarray, U: np.ndarray,
-                       tolerance: float = 0.2) -> dict[str, float]:
-    """Open-loop prediction of ``model`` from ``X[0]`` under ``U`` against ``X``.
-
-    ``nrmse``: RMS error over the RMS deviation of the data from its mean (1 = no better
-    than the mean).  ``valid_time``: time until the error first exceeds ``tolerance``
-    times that scale (the whole window if it never does).
+    ``unforced`` holds the unforced baseline runs of :func:`unforced_baselines`; a
+    controller whose windows all have one gets an ``unforced`` entry with the same figures
+    (J against the same reference, time to stay, lobe switches where the target has lobes,
+    residence times).
     """
-    if len(t) < 2:
-        return {"nrmse": math.nan, "valid_time": 0.0, "duration": 0.0}
-    predicted = np.asarray(model.predict(X[0], U, t), dtype=float)
-    scale = float(np.sqrt(np.mean(np.sum((X - X.mean(axis=0)) ** 2, axis=1))))
-    error = np.sqrt(np.sum((predicted - X) ** 2, axis=1))
-    error = np.where(np.isfinite(error), error, np.inf)
-    nrmse = float(np.sqrt(np.mean(np.minimum(error, 1e12) ** 2)) / scale) if scale > 0 \
-        else math.nan
-    bad = np.flatnonzero(error > tolerance * scale)
-    valid = float((t[bad[0]] if bad.size else t[-1]) - t[0])
-    return {"nrmse": nrmse, "valid_time": valid, "duration": float(t[-1] - t[0])}
+    summary: dict[str, Any] = {"scenario": scenario.name, "status": status,
+                               "time_unit": scenario.time_unit}
+    ends = [end for _, _, end in phases if end is not None]
+    if any(end is None for _, _, end in phases):  # a truncated log: the open phase's data
+        ends += [float(arrays[0][-1]) for arrays in store_arrays.values() if len(arrays[0])]
+    starts = [start for _, start, _ in phases]
+    summary["simulated_time"] = float(max(ends) - min(starts)) if ends else 0.0
+    summary["models"] = {name: model_summary(scenario.all_models[name], model,
+                                             tests.get(name, {}))
+                         for name, model in models.items()}
+    controllers: dict[str, Any] = {}
+    for name, spec in scenario.all_controllers.items():
+        model_spec = scenario.all_models[spec.model]
+        windows = control_windows(scenario, name, phases)
+        if not windows or spec.model not in models:
+            continue
+        columns = model_columns(model_spec, names)
+        t, X, U = model_data(store_arrays[columns.plant], columns, windows)
+        if not len(t):
+            continue
+        records = mpc.get(name, {})
+        cluster_model = models[spec.model] if is_cluster_model(models[spec.model]) \
+            else next((m for m in models.values() if is_cluster_model(m)), None)
+        labels, K = None, None
+        if cluster_model is not None and len(X) and \
+                cluster_model.centroids_.shape[1] == X.shape[1]:
+            labels = np.asarray(cluster_model.assign(X), dtype=int)
+            K = int(cluster_model.centroids_.shape[0])
+        lobe_feature = _lobe_feature(spec.target, model_spec.features)
+        figures = control_summary(t, X, U, records, Q=spec.Q, R_u=spec.R_u, R_du=spec.R_du,
+                                  reach_radius=spec.reach_radius, labels=labels, n_clusters=K,
+                                  lobe_feature=lobe_feature)
+        figures["solver"] = solver_summary(records)
+        figures["reach_radius"] = spec.reach_radius
+        if math.isinf(windows[-1][1]):  # a log cut in this phase: summarised up to the cut
+            figures["cut_at"] = float(t[-1])
+        if unforced and all(w in unforced for w in windows):
+            tb, Xb, Ub = (np.concatenate(parts) for parts in zip(
+                *(model_data(unforced[w][columns.plant], columns, [w]) for w in windows),
+                strict=True))
+            labels_b = None if labels is None else np.asarray(cluster_model.assign(Xb),
+                                                              dtype=int)
+            # the controlled run's references; its cluster columns are not the baseline's
+            reference_records = {k: v for k, v in records.items() if k != "cluster"}
+            baseline = control_summary(tb, Xb, Ub, reference_records, Q=spec.Q, R_u=spec.R_u,
+                                       R_du=spec.R_du, reach_radius=spec.reach_radius,
+                                       labels=labels_b, n_clusters=K,
+                                       lobe_feature=lobe_feature)
+            figures["unforced"] = {k: v for k, v in baseline.items()
+                                   if k not in ("target", "target_switches")}
+        controllers[name] = figures
+    summary["controllers"] = controllers
+    return summary
+
+
+def _lobe_feature(target: Any, features: Sequence[str]) -> int | None:
+    """The feature column whose sign tells the lobe, for a target defined by lobes (a lobe
+    target, hopping between lobes, a flipper then a lobe); ``None`` for the others, whose
+    summary has no lobe switches (a lobe means nothing for most plants)."""
+    if target.kind == "flipper":
+        target = target.then
+    if target.kind == "lobe" or (target.kind == "hopping" and target.between):
+        short = [f.split(".", 1)[-1] for f in features]
+        return short.index(target.feature.split(".", 1)[-1])
+    return None
 
 
 def reference_trajectory(t: np.ndarray, mpc: dict[str, np.ndarray], n_features: int
@@ -256,190 +314,3 @@ def format_summary(summary: dict[str, Any], include_wall_time: bool = True) -> s
         previous = section
         lines.append(f"  {shown:<{width[0]}}  {key:<{width[1]}}  {value}")
     return "\n".join(lines)
-
-
-# ---------------------------------------------------------------------------- figures
-def output_directory(path: str | Path, option: str) -> Path:
-    """Create the output folder of ``option`` (e.g. ``--plots``) if needed; a path that is a
-    file, or a folder that cannot be created or written, is one :class:`UsageError` line."""
-    import os
-
-    directory = Path(path)
-    if directory.exists() and not directory.is_dir():
-        raise UsageError(f"{option} {path}: not a directory (a file of that name exists)")
-    try:
-        directory.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise UsageError(f"{option} {path}: cannot create the directory: "
-                         f"{error.strerror or error}") from None
-    if not os.access(directory, os.W_OK | os.X_OK):
-        raise UsageError(f"{option} {path}: the directory is not writable")
-    return directory
-
-
-def _cluster_image_figure(plt: Any, name: str, model: Any,
-                          chosen: Sequence[tuple[int, float, bytes]],
-                          features: Sequence[str]) -> Any:
-    """A panel per cluster: the recorded image closest to its centroid."""
-    import io
-
-    from matplotlib.image import imread
-
-    columns = min(5, len(chosen))
-    rows = -(-len(chosen) // columns)
-    fig, axes = plt.subplots(rows, columns, figsize=(3.2 * columns, 1.9 * rows + 0.4),
-                             squeeze=False)
-    for ax in axes.ravel():
-        ax.axis("off")
-    for ax, (k, t, data) in zip(axes.ravel(), chosen, strict=False):
-        try:
-            ax.imshow(imread(io.BytesIO(data)))
-        except (OSError, ValueError, SyntaxError):  # a damaged image stays an empty panel
-            ax.text(0.5, 0.5, "unreadable image", ha="center", transform=ax.transAxes)
-        centroid = np.asarray(model.centroids_)[k]
-        where = ", ".join(f"{f}={v:.3g}" for f, v in zip(features, centroid, strict=False))
-        ax.set_title(f"cluster {k} (t={t:g})\n{where}", fontsize=7)
-    fig.suptitle(f"{name}: recorded image closest to each cluster centroid")
-    return fig
-
-
-def write_plots(directory: str | Path, *, models: dict[str, Any],
-                data: dict[str, dict[str, np.ndarray]], analysis: dict[str, Any],
-                controls: dict[str, dict[str, np.ndarray]],
-                k_curves: dict[str, dict[str, Sequence[float]]] | None = None,
-                time_unit: str = "s") -> list[Path]:
-    """PNG figures like the paper's; returns the files written.
-
-    ``data[model]`` holds ``t_train, X_train, U_train, t_test, X_test, U_test`` and the
-    model predictions ``P_train, P_test``; ``analysis[model]`` the cluster analysis dict
-    (``transition_matrix``, ``residence_time``, ``betweenness``); ``controls[name]`` has
-    ``t, X, U, reference`` and the ``features`` and ``inputs`` names of each controller;
-    ``data[model]["cluster_images"]`` the image closest to each centroid
-    (``(cluster, t, bytes)`` or ``None``).
-    """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    directory = output_directory(directory, "--plots")
-    written: list[Path] = []
-
-    def save(fig: Any, name: str) -> None:
-        path = directory / name
-        fig.tight_layout()
-        try:
-            fig.savefig(path, dpi=110)
-        except OSError as error:
-            raise UsageError(f"--plots {directory}: cannot write {name}: "
-                             f"{error.strerror or error}") from None
-        finally:
-            plt.close(fig)
-        written.append(path)
-
-    for name, model in models.items():
-        d = data.get(name, {})
-        if hasattr(model, "centroids_") and "X_train" in d and d["X_train"].shape[1] >= 2:
-            X, C = d["X_train"], model.centroids_
-            axes_shown = min(X.shape[1], 3)  # the first three features of a larger model
-            names = list(d.get("features", []))[:axes_shown] or \
-                [f"x{j}" for j in range(axes_shown)]
-            fig = plt.figure(figsize=(6, 5))
-            ax = fig.add_subplot(projection="3d" if axes_shown == 3 else None)
-            labels = np.asarray(model.assign(X))
-            ax.scatter(*X[::5, :axes_shown].T, c=labels[::5], cmap="tab10", s=1)
-            ax.scatter(*C[:, :axes_shown].T, c="k", s=40, marker="x")
-            for k, c in enumerate(C):
-                ax.text(*c[:axes_shown], str(k))
-            ax.set_xlabel(names[0])
-            ax.set_ylabel(names[1])
-            if axes_shown == 3:
-                ax.set_zlabel(names[2])
-            ax.set_title(f"{name}: clusters in feature space")
-            save(fig, f"{name}_clusters.png")
-        if k_curves and name in k_curves:
-            curve = k_curves[name]
-            fig, ax = plt.subplots(figsize=(5, 3.5))
-            ax.plot(curve["K"], curve["ratio"], "o-")
-            ax.axhline(0.9, color="grey", ls="--")
-            ax.set_xlabel("K")
-            ax.set_ylabel("J_i / J_T")
-            ax.set_title(f"{name}: K selection")
-            save(fig, f"{name}_k_selection.png")
-        for part in ("train", "test"):
-            if f"X_{part}" not in d or f"P_{part}" not in d:
-                continue
-            X, P, t = d[f"X_{part}"], d[f"P_{part}"], d[f"t_{part}"]
-            fig, axes = plt.subplots(X.shape[1], 1, figsize=(8, 1.8 * X.shape[1]), sharex=True)
-            for i, ax in enumerate(np.atleast_1d(axes)):
-                ax.plot(t, X[:, i], "k", lw=1, label="plant")
-                ax.plot(t, P[:, i], "r--", lw=1, label="model")
-                ax.set_ylabel(d.get("features", [f"x{j}" for j in range(X.shape[1])])[i])
-            np.atleast_1d(axes)[0].legend(loc="upper right")
-            np.atleast_1d(axes)[-1].set_xlabel(f"t [{time_unit}]")
-            fig.suptitle(f"{name}: model vs plant ({part})")
-            save(fig, f"{name}_{part}_prediction.png")
-        coefficients = getattr(model, "coefficients_", None)
-        if coefficients is not None:
-            fig, ax = plt.subplots(figsize=(8, 5))
-            coefficients = np.asarray(coefficients, dtype=float)
-            scale = float(np.max(np.abs(coefficients))) or 1.0
-            shown = np.where(np.abs(coefficients) > 1e-9 * scale, coefficients, np.nan)
-            image = ax.imshow(shown.T, aspect="auto", cmap="coolwarm", vmin=-scale,
-                              vmax=scale, interpolation="nearest")
-            terms = list(getattr(model, "library_terms_", []))
-            if terms and len(terms) <= 40:
-                ax.set_xticks(range(len(terms)), terms, rotation=90, fontsize=6)
-            latent = list(getattr(model, "latent_names_", []))
-            if latent and len(latent) == coefficients.shape[1] and len(latent) <= 40:
-                ax.set_yticks(range(len(latent)), [f"d{v}/dt" for v in latent], fontsize=6)
-            ax.set_ylabel("equation")
-            ax.set_title(f"{name}: active model coefficients (white: zero)")
-            fig.colorbar(image)
-            save(fig, f"{name}_coefficients.png")
-        a = analysis.get(name) or {}
-        if a.get("transition_matrix") is not None:
-            fig, ax = plt.subplots(figsize=(5, 4.5))
-            image = ax.imshow(np.asarray(a["transition_matrix"], dtype=float), cmap="Blues")
-            ax.set_xlabel("from cluster j")
-            ax.set_ylabel("to cluster i")
-            ax.set_title(f"{name}: transition matrix P_ij")
-            fig.colorbar(image)
-            save(fig, f"{name}_transitions.png")
-        if a.get("residence_time") is not None:
-            fig, axes = plt.subplots(1, 2, figsize=(9, 3.5))
-            residence = np.asarray(a["residence_time"], dtype=float)
-            axes[0].bar(range(residence.size), residence)
-            axes[0].set_title("residence time")
-            axes[0].set_xlabel("cluster")
-            if a.get("betweenness") is not None:
-                between = np.asarray(a["betweenness"], dtype=float)
-                axes[1].bar(range(between.size), between, color="C1")
-            axes[1].set_title("betweenness centrality")
-            axes[1].set_xlabel("cluster")
-            save(fig, f"{name}_residence_betweenness.png")
-        chosen = [c for c in d.get("cluster_images", []) if c is not None]
-        if chosen:
-            save(_cluster_image_figure(plt, name, model, chosen, d.get("features", [])),
-                 f"{name}_cluster_images.png")
-    for name, c in controls.items():
-        X, t = c["X"], c["t"]
-        fig, axes = plt.subplots(X.shape[1] + 1, 1, figsize=(8, 1.7 * (X.shape[1] + 1)),
-                                 sharex=True)
-        features = c.get("features", [f"x{j}" for j in range(X.shape[1])])
-        for i in range(X.shape[1]):
-            axes[i].plot(t, X[:, i], "k", lw=1)
-            if "reference" in c:
-                axes[i].plot(t, c["reference"][:, i], "g--", lw=1)
-            axes[i].set_ylabel(features[i])
-        U = np.asarray(c["U"], dtype=float).reshape(len(t), -1)
-        inputs = list(c.get("inputs") or [f"u{j}" for j in range(U.shape[1])])
-        for j in range(U.shape[1]):
-            axes[-1].plot(t, U[:, j], lw=1, label=inputs[j])
-        if U.shape[1] > 1:
-            axes[-1].legend(fontsize=7)
-        axes[-1].set_ylabel(", ".join(inputs))
-        axes[-1].set_xlabel(f"t [{time_unit}]")
-        fig.suptitle(f"{name}: controlled trajectory and input")
-        save(fig, f"{name}_control.png")
-    return written

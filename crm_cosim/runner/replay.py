@@ -1,14 +1,8 @@
-"""``crm-cosim replay <log.mcap>``: the summary, cluster analysis, refit and plots of a run
-from its log alone, and CSV export of the plant channels for the log-replay plant.
-
-Example::
-
-    crm-cosim replay logs/lorenz_fixed_point-20260101T000000Z.mcap --refit --plots figs/
-"""
+"""A run rebuilt from its log alone: arrays, scenario, models; the summary, cluster analysis,
+refit and exports of ``crm-cosim replay``."""
 
 from __future__ import annotations
 
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -16,10 +10,15 @@ from typing import Any
 import numpy as np
 from pydantic import ValidationError
 
-from crm_cosim import experiment
 from crm_cosim.errors import CrmCosimError, LogError, ModelError, UsageError
+from crm_cosim.model.base import is_cluster_model
 from crm_cosim.recording import RunLog, read_log
-from crm_cosim.report import format_summary, output_directory
+from crm_cosim.runner.build import controller_topic
+from crm_cosim.runner.data import model_columns, model_data, validation_windows
+from crm_cosim.runner.fitting import cluster_analysis, evaluate_model, fit_model
+from crm_cosim.runner.model_log import load_saved_model
+from crm_cosim.runner.plots import output_directory
+from crm_cosim.runner.summary import summarize
 from crm_cosim.scenario import Scenario
 
 #: Fitted attributes compared by ``--refit`` (all that define the model's predictions).
@@ -83,7 +82,7 @@ def load_replay(path: str | Path) -> Replay:
         model = None
         if message.get("saved"):
             try:
-                model = experiment.load_saved_model(model_type, message["saved"])
+                model = load_saved_model(model_type, message["saved"])
                 replay.rebuilt_by[name] = "logged model"
             except (CrmCosimError, ImportError, KeyError, TypeError, ValueError, OSError):
                 model = None
@@ -93,20 +92,20 @@ def load_replay(path: str | Path) -> Replay:
         if model is not None:
             replay.models[name] = model
     for name in scenario.all_controllers:
-        columns = log.record_columns(experiment.controller_topic(name))
+        columns = log.record_columns(controller_topic(name))
         if columns:
             replay.mpc[name] = columns
     for name, model in replay.models.items():
         spec = scenario.all_models[name]
-        columns = experiment.model_columns(spec, names)
-        if hasattr(model, "centroids_"):
+        columns = model_columns(spec, names)
+        if is_cluster_model(model):
             t, X, _ = training_data(replay, name)
             if len(t) > 1:
-                replay.analysis[name] = experiment.cluster_analysis(
+                replay.analysis[name] = cluster_analysis(
                     model, np.asarray(model.assign(X), dtype=int), float(t[1] - t[0]),
                     scenario.seeds.model)
-        windows = experiment.validation_windows(scenario, spec, phases)
-        replay.tests[name] = experiment.evaluate_model(spec, model, arrays[columns.plant],
+        windows = validation_windows(scenario, spec, phases)
+        replay.tests[name] = evaluate_model(spec, model, arrays[columns.plant],
                                                        columns, windows)
     return replay
 
@@ -114,19 +113,19 @@ def load_replay(path: str | Path) -> Replay:
 def training_data(replay: Replay, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The samples a model was fitted on, from the log."""
     spec = replay.scenario.all_models[name]
-    columns = experiment.model_columns(spec, replay.names)
+    columns = model_columns(spec, replay.names)
     windows = [(s, e) for p, s, e in replay.phases if p in spec.fit and e is not None]
     if not windows:
         raise ModelError(f"model {name!r}: its training phases are not complete in the log")
-    return experiment.model_data(replay.store_arrays[columns.plant], columns, windows)
+    return model_data(replay.store_arrays[columns.plant], columns, windows)
 
 
 def refit(replay: Replay, name: str) -> Any:
     """Fit model ``name`` again from the logged training samples, with the logged seed."""
     spec = replay.scenario.all_models[name]
-    columns = experiment.model_columns(spec, replay.names)
+    columns = model_columns(spec, replay.names)
     t, X, U = training_data(replay, name)
-    return experiment.fit_model(spec, replay.scenario.seeds.model, t, X, U,
+    return fit_model(spec, replay.scenario.seeds.model, t, X, U,
                                 columns.feature_names, columns.input_names)
 
 
@@ -153,7 +152,7 @@ def compare_with_log(record: dict[str, Any], refitted: Any) -> tuple[bool, float
 
 def replay_summary(replay: Replay) -> dict[str, Any]:
     """The run's summary, recomputed from the log."""
-    summary = experiment.summarize(replay.scenario, replay.store_arrays, replay.names,
+    summary = summarize(replay.scenario, replay.store_arrays, replay.names,
                                    replay.phases, replay.models, replay.tests, replay.mpc,
                                    replay.log.status)
     metrics = replay.log.metrics or {}
@@ -240,57 +239,3 @@ def export_images(log: RunLog, directory: str | Path) -> list[Path]:
                                  f"{error.strerror or error}") from None
             written.append(path)
     return written
-
-
-def replay_command(args: Any) -> int:
-    """``crm-cosim replay``: print the summary and analysis; refit, plots, CSV and image
-    export."""
-    export_images_to = getattr(args, "export_images", None)
-    for option, folder in (("--plots", args.plots), ("--export-csv", args.export_csv),
-                           ("--export-images", export_images_to)):
-        if folder:  # before the work, so a bad folder costs nothing
-            output_directory(folder, option)
-    replay = load_replay(args.log)
-    if replay.log.truncated:
-        print(f"crm-cosim: warning: {replay.log.truncation}", file=sys.stderr)
-    print(format_summary(replay_summary(replay)))
-    for name, how in replay.rebuilt_by.items():
-        print(f"model {name}: {how}")
-    text = format_analysis(replay)
-    if text:
-        print(text)
-    status = 0
-    if args.refit:
-        records = replay.log.models
-        for name in replay.models:
-            refitted = refit(replay, name)
-            identical, largest, compared = compare_with_log(records.get(name, {}), refitted)
-            if identical:
-                print(f"refit of model {name}: reproduces the logged model exactly "
-                      f"({compared} fitted arrays bit for bit)")
-            else:
-                print(f"refit of model {name}: DIFFERS from the logged model (largest "
-                      f"difference {largest:.3g} over {compared} arrays)")
-                status = 1
-    if args.plots:
-        k_curves = {}
-        for name, message in replay.log.models.items():
-            if message.get("k_selection"):
-                k_curves[name] = message["k_selection"]
-            elif name in replay.models and hasattr(replay.models[name], "centroids_"):
-                _, X, _ = training_data(replay, name)
-                k_curves[name] = experiment.k_selection_curve(
-                    X, replay.scenario.all_models[name], replay.scenario.seeds.model)
-        written = experiment.plots_from_arrays(args.plots, replay.scenario,
-                                               replay.store_arrays, replay.names,
-                                               replay.phases, replay.models, replay.analysis,
-                                               replay.mpc, k_curves,
-                                               plant_images(replay))
-        print(f"plots: {len(written)} figures in {args.plots}")
-    if args.export_csv:
-        written = export_csv(replay.log, args.export_csv)
-        print(f"csv: {', '.join(str(p) for p in written)}")
-    if export_images_to:
-        written = export_images(replay.log, export_images_to)
-        print(f"images: {len(written)} files in {export_images_to}")
-    return status

@@ -1,0 +1,152 @@
+"""The CLI's commands (``validate``, ``run``, ``replay``, ``fmu build``, ``fmu info``):
+arguments in, a summary printed, an exit code out; the work itself is the runner's and the
+built-in registry's."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+from crm_cosim.errors import RunInterrupted
+from crm_cosim.interrupts import ignore_further_interrupts
+from crm_cosim.model.base import is_cluster_model
+from crm_cosim.runner.fitting import k_selection_curve
+from crm_cosim.runner.plots import output_directory, plots_from_arrays
+from crm_cosim.runner.replay import (
+    compare_with_log,
+    export_csv,
+    export_images,
+    format_analysis,
+    load_replay,
+    plant_images,
+    refit,
+    replay_summary,
+    training_data,
+)
+from crm_cosim.runner.run import run_scenario
+from crm_cosim.runner.summary import format_summary
+from crm_cosim.scenario import (
+    load_scenario,
+)
+
+
+# ------------------------------------------------------------------------- CLI
+def validate_command(args: Any) -> int:
+    """``crm-cosim validate <file>``: check the scenario (and its FMUs) without running."""
+    scenario = load_scenario(args.scenario, overrides=args.overrides)
+    print(f"{args.scenario}: ok — {len(scenario.plants)} plant(s), {len(scenario.phases)} "
+          f"phase(s), {scenario.duration:g} {scenario.time_unit} simulated at step "
+          f"{scenario.step_size:g} {scenario.time_unit}")
+    return 0
+
+
+def run_command(args: Any) -> int:
+    """``crm-cosim run <file>``: run a scenario, print the summary."""
+    scenario = load_scenario(args.scenario, overrides=args.overrides)
+    if args.plots:  # before the run, so a bad folder costs nothing
+
+        output_directory(args.plots, "--plots")
+    try:
+        result = run_scenario(scenario, args.log, record=not args.no_record, quiet=args.quiet,
+                              plots=args.plots)
+    except RunInterrupted as stop:
+        ignore_further_interrupts()  # stopping already: print the summary undisturbed
+        summary = getattr(stop, "summary", None)
+        if summary is not None:
+            print(format_summary(summary))
+        raise
+    print(format_summary(result.summary))
+    if result.log_path is not None:
+        print(f"log: {result.log_path}")
+    return 0
+
+
+def replay_command(args: Any) -> int:
+    """``crm-cosim replay``: print the summary and analysis; refit, plots, CSV and image
+    export."""
+    export_images_to = getattr(args, "export_images", None)
+    for option, folder in (("--plots", args.plots), ("--export-csv", args.export_csv),
+                           ("--export-images", export_images_to)):
+        if folder:  # before the work, so a bad folder costs nothing
+            output_directory(folder, option)
+    replay = load_replay(args.log)
+    if replay.log.truncated:
+        print(f"crm-cosim: warning: {replay.log.truncation}", file=sys.stderr)
+    print(format_summary(replay_summary(replay)))
+    for name, how in replay.rebuilt_by.items():
+        print(f"model {name}: {how}")
+    text = format_analysis(replay)
+    if text:
+        print(text)
+    status = 0
+    if args.refit:
+        records = replay.log.models
+        for name in replay.models:
+            refitted = refit(replay, name)
+            identical, largest, compared = compare_with_log(records.get(name, {}), refitted)
+            if identical:
+                print(f"refit of model {name}: reproduces the logged model exactly "
+                      f"({compared} fitted arrays bit for bit)")
+            else:
+                print(f"refit of model {name}: DIFFERS from the logged model (largest "
+                      f"difference {largest:.3g} over {compared} arrays)")
+                status = 1
+    if args.plots:
+        k_curves = {}
+        for name, message in replay.log.models.items():
+            if message.get("k_selection"):
+                k_curves[name] = message["k_selection"]
+            elif name in replay.models and is_cluster_model(replay.models[name]):
+                _, X, _ = training_data(replay, name)
+                k_curves[name] = k_selection_curve(
+                    X, replay.scenario.all_models[name], replay.scenario.seeds.model)
+        written = plots_from_arrays(args.plots, replay.scenario,
+                                               replay.store_arrays, replay.names,
+                                               replay.phases, replay.models, replay.analysis,
+                                               replay.mpc, k_curves,
+                                               plant_images(replay))
+        print(f"plots: {len(written)} figures in {args.plots}")
+    if args.export_csv:
+        written = export_csv(replay.log, args.export_csv)
+        print(f"csv: {', '.join(str(p) for p in written)}")
+    if export_images_to:
+        written = export_images(replay.log, export_images_to)
+        print(f"images: {len(written)} files in {export_images_to}")
+    return status
+
+
+def fmu_build_command(names: Iterable[str], force: bool = False) -> int:
+    """``crm-cosim fmu build [NAMES] [--force]``: build the built-in FMUs (default all)."""
+    from crm_cosim.fmus import built_in_fmu, get_fmu_spec, is_stale, registered_fmus
+
+    selected = list(names) or list(registered_fmus())
+    for name in selected:
+        spec = get_fmu_spec(name)
+        for version in sorted(spec.kinds):
+            stale = force or is_stale(name, version)
+            path = built_in_fmu(name, version, force=force)
+            state = "built" if stale else "up to date"
+            kinds = "+".join(spec.kinds[version])
+            print(f"{name} FMI {version} ({kinds}): {state}: {path}")
+    return 0
+
+
+def fmu_info_command(path_or_name: str) -> int:
+    """``crm-cosim fmu info <file.fmu | name>``: print an FMU's interface."""
+    from crm_cosim.cosim.fmi import describe_fmu
+    from crm_cosim.errors import FMUError
+    from crm_cosim.fmus import built_in_fmu, get_fmu_spec, registered_fmus
+
+    path = Path(path_or_name)
+    if path_or_name in registered_fmus() and not path.exists():
+        paths = [built_in_fmu(path_or_name, version)
+                 for version in sorted(get_fmu_spec(path_or_name).kinds)]
+    elif not path.exists():
+        raise FMUError(f"FMU not found: {path} (nor a built-in FMU: "
+                       f"{', '.join(registered_fmus())})")
+    else:
+        paths = [path]
+    print("\n\n".join(describe_fmu(p) for p in paths))
+    return 0

@@ -1,0 +1,70 @@
+"""How Ctrl-C (SIGINT) reaches a command: a run's :class:`InterruptGate`, and the switch-off
+once a command is stopping anyway.  Used by the runner and the CLI (so neither imports the
+other for it)."""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import signal
+import time
+from collections.abc import Iterator
+from typing import Any
+
+
+def ignore_further_interrupts() -> None:
+    """The command is already stopping: more Ctrl-C presses must not turn the exit into a
+    traceback or a death by SIGINT."""
+    try:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except ValueError:  # not the main thread
+        pass
+
+
+class InterruptGate:
+    """How Ctrl-C (SIGINT) reaches a run without ever cutting a log write in half.
+
+    While a phase runs, the first Ctrl-C asks the orchestrator to stop at the next step;
+    more presses within ``force_after`` seconds are ignored (the stop is under way, and a
+    ``KeyboardInterrupt`` raised inside the recorder could leave a chunk half written);
+    a press after that, when the step still has not returned (a hung plant), stops at
+    once.  Between phases (a model fit has no step to stop at) a Ctrl-C stops at once,
+    except inside :meth:`deferred` sections (log writes), where it is raised at their end.
+    """
+
+    force_after = 1.0
+
+    def __init__(self) -> None:
+        self.orchestrator: Any = None
+        self.requested = False
+        self._requested_at = math.inf
+        self._depth = 0
+        self._pending = False
+
+    def on_sigint(self, signum: int, frame: Any) -> None:
+        """The SIGINT handler."""
+        now = time.monotonic()
+        if self.orchestrator is not None and self.orchestrator.phase is not None:
+            if not self.requested:
+                self.requested, self._requested_at = True, now
+                self.orchestrator.request_stop()
+                return
+            if now - self._requested_at < self.force_after:
+                return
+        self.requested = True
+        if self._depth:
+            self._pending = True
+            return
+        raise KeyboardInterrupt
+
+    @contextlib.contextmanager
+    def deferred(self) -> Iterator[None]:
+        """A section that a Ctrl-C does not interrupt; it takes effect at the end."""
+        self._depth += 1
+        try:
+            yield
+        finally:
+            self._depth -= 1
+        if not self._depth and self._pending:
+            self._pending = False
+            raise KeyboardInterrupt

@@ -1,0 +1,211 @@
+"""Scenario tables → objects: excitation signals, plants, models, targets, controllers."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from crm_cosim.control import excitation
+from crm_cosim.cosim.protocols import RunContext
+from crm_cosim.errors import (
+    ControllerError,
+    ScenarioError,
+)
+from crm_cosim.model.base import is_cluster_model
+from crm_cosim.scenario import (
+    ControllerSpec,
+    ModelSpec,
+    Scenario,
+)
+
+
+# ------------------------------------------------------------------------- signals
+def build_signal(spec: Any, seed: int = 0) -> excitation.Signal:
+    """An excitation signal from its scenario table."""
+    kind = spec.type
+    if kind == "schroeder":
+        return excitation.SchroederSweep(spec.period, spec.n_harmonics, spec.amplitude)
+    if kind == "cubic_sine":
+        return excitation.CubicSine(spec.amplitude, spec.omega)
+    if kind == "sine":
+        return excitation.Sine(spec.amplitude, spec.omega, spec.phase)
+    if kind == "chirp":
+        return excitation.Chirp(spec.f0, spec.f1, spec.duration, spec.amplitude, spec.t0)
+    if kind == "prbs":
+        return excitation.PRBS(spec.amplitude, spec.hold,
+                               seed if spec.seed is None else spec.seed, spec.t0)
+    if kind == "constant":
+        return excitation.Constant(spec.value)
+    if kind == "sum":
+        return excitation.SumSignal(tuple(build_signal(term, seed) for term in spec.terms))
+    raise ScenarioError(f"unknown signal type {kind!r}")
+
+
+class ControllerGroup:
+    """Several controllers stepped together (one per plant, e.g. comparing models)."""
+
+    def __init__(self, controllers: Sequence[Any]) -> None:
+        self.controllers = list(controllers)
+        self.inputs = tuple(n for c in self.controllers for n in c.inputs)
+        self.outputs = tuple(n for c in self.controllers for n in c.outputs)
+        periods = {c.period for c in self.controllers}
+        if len(periods) != 1:
+            raise ScenarioError("controllers running in one phase need the same period")
+        self.period = periods.pop()
+        self._splits = np.cumsum([len(c.outputs) for c in self.controllers])[:-1]
+
+    def start(self, t: float, context: RunContext) -> None:
+        """Start every controller."""
+        for controller in self.controllers:
+            controller.start(t, context)
+
+    def __call__(self, t: float, y: np.ndarray) -> np.ndarray:
+        parts = np.split(np.asarray(y, dtype=float), self._splits)
+        return np.concatenate([np.asarray(c(t, part), dtype=float).ravel()
+                               for c, part in zip(self.controllers, parts, strict=True)])
+
+
+# ------------------------------------------------------------------------- models
+_DECOMPOSITION = {"pinv": "pinv", "inverse_distance": "idw", "knn": "knn", "sparse": "lasso"}
+
+
+def build_model(spec: ModelSpec, seed: int) -> Any:
+    """An unfitted model from its scenario table."""
+    if spec.type == "crm":
+        from crm_cosim.model import ClusterRegressionModel
+
+        return ClusterRegressionModel(
+            n_clusters=10 if spec.n_clusters == "auto" else spec.n_clusters,
+            poly_order=spec.order, sparsity=spec.threshold,
+            decomposition=_DECOMPOSITION[spec.coefficients], random_state=seed,
+            n_init=spec.n_init, optimizer=spec.regression, qr_tol=spec.qr_tolerance)
+    from crm_cosim.model.baselines import DMDc, SINDYc
+
+    if spec.type == "sindyc":
+        return SINDYc(poly_order=spec.order, threshold=spec.threshold,
+                      optimizer="stlsq" if spec.threshold > 0 else spec.regression)
+    return DMDc(rank=spec.rank)
+
+
+def model_class(model_type: str) -> Any:
+    """The estimator class of a model type."""
+    from crm_cosim.model import DMDc, SINDYc
+    from crm_cosim.model.crm import ClusterRegressionModel
+
+    return {"crm": ClusterRegressionModel, "sindyc": SINDYc, "dmdc": DMDc}[model_type]
+
+
+# ------------------------------------------------------------------------- controllers
+def build_target(spec: Any, clusters: Any, features: Sequence[str]) -> Any:
+    """A control target from its scenario table (cluster targets bound later)."""
+    from crm_cosim.control import targets
+
+    kind = spec.kind
+    short = [f.split(".", 1)[-1] for f in features]
+
+    def feature(name: str) -> int:
+        return short.index(name.split(".", 1)[-1])
+
+    if kind == "point":
+        return targets.PointTarget(spec.point)
+    if kind == "cluster":
+        return targets.ClusterTarget(spec.cluster)
+    if kind == "feature_goal":
+        return targets.FeatureGoalTarget(feature(spec.feature),
+                                         "highest" if spec.goal == "max" else "lowest")
+    if kind == "lobe":
+        return targets.LobeTarget(spec.lobe, lobe_feature=feature(spec.feature))
+    if kind == "hopping":
+        sequence = list(spec.clusters) or [lobe_center(clusters, side, feature(spec.feature))
+                                           for side in spec.between]
+        return targets.HoppingTarget(sequence, reach_distance=spec.tolerance,
+                                     cycle=spec.repeat)
+    if kind == "flipper":
+        inner = build_target(spec.then, clusters, features)
+        if clusters is not None:
+            inner.bind(clusters)
+        cluster = getattr(inner, "cluster", None)
+        if kind == "flipper" and spec.then.kind == "lobe":
+            cluster = lobe_center(clusters, spec.then.lobe, feature(spec.then.feature))
+        if cluster is None:
+            raise ControllerError("flipper target: 'then' must name a cluster (cluster, "
+                                  "feature_goal or lobe)")
+        return targets.FlipperTarget(int(cluster), spec.flipper)
+    raise ControllerError(f"unknown target kind {kind!r}")
+
+
+def lobe_center(clusters: Any, side: str, feature: int) -> int:
+    """The cluster of the left/right lobe (community) nearest to the lobe's mean."""
+    from crm_cosim.control.targets import lobe_centre
+
+    if clusters is None:
+        raise ControllerError("lobe targets need the model's cluster communities")
+    return lobe_centre(clusters, side, feature)
+
+
+class TargetError(ControllerError):
+    """A controller's target that the fitted model cannot serve (e.g. a missing cluster)."""
+
+
+def build_controller(name: str, spec: ControllerSpec, model: Any, model_spec: ModelSpec,
+                     analysis: dict[str, Any] | None) -> Any:
+    """The MPC controller of a scenario's ``[controller]`` table; a target the model cannot
+    serve raises :class:`TargetError`, other MPC settings :class:`ControllerError`."""
+    from crm_cosim.control.controller import MPCController
+    from crm_cosim.control.targets import ClusterMap
+
+    clusters = None
+    if is_cluster_model(model):
+        clusters = ClusterMap.from_model(model, analysis,
+                                         [f.split(".", 1)[-1] for f in model_spec.features])
+    try:
+        target = build_target(spec.target, clusters, model_spec.features)
+        target.bind(clusters)  # checked here, so that its errors name the target
+    except ControllerError as error:
+        raise TargetError(error.one_line()) from None
+    topic = controller_topic(name)
+    return MPCController(model, target, outputs=model_spec.features, inputs=model_spec.inputs,
+                         clusters=clusters, analysis=analysis, topic=topic, n_p=spec.n_p,
+                         n_c=spec.n_c, Ts=spec.period, Q=spec.Q, R_u=spec.R_u, R_du=spec.R_du,
+                         u_min=spec.u_min, u_max=spec.u_max, solver=spec.solver,
+                         max_iter=spec.max_iter, max_time=spec.max_time,
+                         rk4_substeps=spec.rk4_substeps, solver_options=spec.solver_options)
+
+
+# ------------------------------------------------------------------------- plants
+def build_plants(scenario: Scenario, info: dict[str, dict[str, Any]],
+                 image_dirs: dict[str, Path] | None = None) -> list[Any]:
+    """One plant per ``[[plants]]`` table: an FMU, or a recorded log replayed open loop.
+
+    ``image_dirs`` gives the directory each plant with ``images`` writes its images to
+    (plants without an entry write none: the FMU's directory parameter stays unset).
+    """
+    from crm_cosim.cosim.plant import FMUPlant, ReplayPlant
+
+    plants = []
+    for spec in scenario.plants:
+        images = {}
+        if spec.images is not None and spec.name in (image_dirs or {}):
+            images = {spec.images.parameter: str(image_dirs[spec.name])}
+        variables = info[spec.name]["variables"]
+        inputs = spec.inputs or variables.get("input", [])
+        outputs = spec.outputs or variables.get("output", [])
+        if spec.replay is not None:
+            plants.append(ReplayPlant(info[spec.name]["path"], name=spec.name, outputs=outputs,
+                                      inputs=inputs, time_column=spec.time_column))
+            continue
+        plants.append(FMUPlant(info[spec.name]["path"], name=spec.name, inputs=inputs,
+                               outputs=outputs,
+                               parameters={**spec.parameters, **spec.start_values, **images},
+                               kind=spec.kind.upper(), integrator=spec.integrator,
+                               tolerance=spec.tolerance,
+                               integrator_step=spec.integrator_step))
+    return plants
+
+
+def controller_topic(name: str) -> str:
+    """The record topic of a controller's solves."""
+    return "/mpc" if name == "controller" else f"/mpc/{name}"

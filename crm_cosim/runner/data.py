@@ -1,0 +1,104 @@
+"""A run's samples as the models and summaries see them: phase windows, the columns of a
+model's features and inputs, and the zero-order-hold sample rule."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from crm_cosim.errors import (
+    ScenarioError,
+)
+from crm_cosim.scenario import (
+    ModelSpec,
+    PhaseSpec,
+    Scenario,
+    resolve_variable,
+)
+
+TIME_EPS = 1e-9
+
+
+def samples(t: np.ndarray, U_applied: np.ndarray, Y: np.ndarray, start: float, end: float
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Samples of a window ``[start, end)``: times, outputs, and the input applied *from*
+    each sample on (zero-order hold), as a model is fitted on ``(x(t_k), u(t_k))``.
+
+    The input from ``t_k`` on is the one recorded with the next step, so the window's last
+    sample (at ``end``) is not included.
+    """
+    mask = (t >= start - TIME_EPS) & (t < end - TIME_EPS)
+    index = np.flatnonzero(mask)
+    index = index[index + 1 < len(t)]
+    return t[index], Y[index], U_applied[index + 1]
+
+
+def resolve(name: str, store_names: dict[str, tuple[tuple[str, ...], tuple[str, ...]]],
+            which: int) -> tuple[str, int]:
+    """``plant.var`` or ``var`` → (plant, column index) among inputs (0) or outputs (1)."""
+    try:
+        return resolve_variable(name, store_names, which)
+    except ValueError as error:
+        raise ScenarioError(str(error)) from None
+
+
+@dataclass
+class ModelColumns:
+    """Where a model's features and inputs live in the plants' arrays."""
+
+    plant: str
+    features: list[int]
+    inputs: list[int]
+    feature_names: list[str]
+    input_names: list[str]
+
+
+def model_columns(spec: ModelSpec, names: dict[str, tuple[tuple[str, ...], tuple[str, ...]]]
+                  ) -> ModelColumns:
+    """Map a model's variables to one plant's columns (a model reads one plant)."""
+    features = [resolve(f, names, 1) for f in spec.features]
+    inputs = [resolve(u, names, 0) for u in spec.inputs]
+    plants = {p for p, _ in features + inputs}
+    if len(plants) != 1:
+        raise ScenarioError(f"a model must read one plant, got variables of "
+                            f"{', '.join(sorted(plants))}")
+    return ModelColumns(plants.pop(), [i for _, i in features], [i for _, i in inputs],
+                        [f.split(".", 1)[-1] for f in spec.features],
+                        [u.split(".", 1)[-1] for u in spec.inputs])
+
+
+def model_data(store_arrays: tuple[np.ndarray, np.ndarray, np.ndarray], columns: ModelColumns,
+               windows: Sequence[tuple[float, float]]
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``t, X, U`` of the model over consecutive phase windows."""
+    t_all, U_all, Y_all = store_arrays
+    parts = [samples(t_all, U_all, Y_all, start, end) for start, end in windows]
+    t = np.concatenate([p[0] for p in parts])
+    X = np.concatenate([p[1][:, columns.features] for p in parts])
+    U = np.concatenate([p[2][:, columns.inputs] for p in parts])
+    return t, X, U
+
+
+def control_windows(scenario: Scenario, controller: str,
+                    phases: list[tuple[str, float, float | None]]) -> list[tuple[float, float]]:
+    """The time windows of the phases a controller drives; a phase still open (a log cut
+    in it) reaches to the last sample (``end = inf``)."""
+    return [(start, math.inf if end is None else end) for phase, start, end in phases
+            if controller in phase_spec(scenario, phase).controllers]
+
+
+def phase_spec(scenario: Scenario, name: str) -> PhaseSpec:
+    return next(p for p in scenario.phases if p.name == name)
+
+
+def validation_windows(scenario: Scenario, spec: ModelSpec,
+                 phases: list[tuple[str, float, float | None]]) -> dict[str, tuple[float, float]]:
+    """Time window of each test phase of a model that has run."""
+    windows = {}
+    for name, start, end in phases:
+        if name in spec.test and end is not None:
+            windows[name] = (start, end)
+    return windows
