@@ -1,0 +1,257 @@
+"""Reading a scenario file: TOML, ``--set`` overrides, validation against the schema, and
+the schema library's errors turned into one line in our words (file, key, what was
+expected)."""
+
+from __future__ import annotations
+
+import re
+import tomllib
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+from pydantic import (
+    ValidationError,
+)
+
+from crm_cosim.errors import ScenarioError
+from crm_cosim.scenario.checks import check_consistency, check_plant_variables
+from crm_cosim.scenario.schema import Scenario
+
+# --- loading ------------------------------------------------------------------------------
+_UNION_FIELDS = ("excitation", "target", "then")
+
+
+def _key_path(loc: Sequence[Any], tags: Iterable[str] = ()) -> str:
+    """``('phases', 0, 'excitation', 'schroeder', 'period')`` → ``phases[0].excitation.period``
+    (pydantic puts the tag of a discriminated union right after the union's key)."""
+    path = ""
+    skip = set(tags)
+    for position, part in enumerate(loc):
+        previous = loc[position - 1] if position else None
+        in_terms = isinstance(previous, int) and position > 1 and loc[position - 2] == "terms"
+        if isinstance(part, int):
+            path += f"[{part}]"
+        elif part in skip and (previous in _UNION_FIELDS or in_terms):
+            continue
+        elif str(part).startswith("function-") or "[" in str(part):
+            continue
+        else:
+            path += ("." if path else "") + str(part)
+    return path or "(top level)"
+
+
+_UNION_TAGS = ("schroeder", "cubic_sine", "sine", "chirp", "prbs", "constant", "sum", "point",
+               "cluster", "feature_goal", "lobe", "hopping", "flipper", "str", "list[str]")
+
+
+def _number(value: Any) -> str:
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+#: the schema library's error kinds in our words ("expected ..."), by pydantic error type
+_EXPECTED = {
+    "greater_than": lambda c: f"expected a number > {_number(c['gt'])}",
+    "greater_than_equal": lambda c: f"expected a number >= {_number(c['ge'])}",
+    "less_than": lambda c: f"expected a number < {_number(c['lt'])}",
+    "less_than_equal": lambda c: f"expected a number <= {_number(c['le'])}",
+    "int_type": lambda c: "expected an integer",
+    "int_parsing": lambda c: "expected an integer",
+    "int_from_float": lambda c: "expected an integer",
+    "float_type": lambda c: "expected a number",
+    "float_parsing": lambda c: "expected a number",
+    "bool_type": lambda c: "expected true or false",
+    "bool_parsing": lambda c: "expected true or false",
+    "string_type": lambda c: "expected a string",
+    "list_type": lambda c: "expected a list",
+    "tuple_type": lambda c: "expected a list",
+    "dict_type": lambda c: "expected a table",
+    "model_type": lambda c: "expected a table",
+    "model_attributes_type": lambda c: "expected a table",
+    "literal_error": lambda c: f"expected {c['expected']}",
+    "too_short": lambda c: f"expected at least {c['min_length']} "
+                           f"item{'s' if c['min_length'] != 1 else ''}",
+    "too_long": lambda c: f"expected at most {c['max_length']} "
+                          f"item{'s' if c['max_length'] != 1 else ''}",
+    "string_too_short": lambda c: f"expected at least {c['min_length']} "
+                                  f"character{'s' if c['min_length'] != 1 else ''}",
+    "string_too_long": lambda c: f"expected at most {c['max_length']} characters",
+    "string_pattern_mismatch": lambda c: f"expected a name matching {c['pattern']}",
+}
+
+
+def _expectation(error: dict[str, Any]) -> str:
+    """What the key expected, in our words (not the schema library's)."""
+    wording = _EXPECTED.get(error["type"])
+    if wording is not None:
+        try:
+            return wording(error.get("ctx") or {})
+        except KeyError:
+            pass
+    message = re.sub(r"^(Value error|Assertion failed), ", "", str(error["msg"]))
+    return re.sub(r"^Input should be ", "expected ", message)
+
+
+def _describe(error: dict[str, Any]) -> str:
+    kind = error["type"]
+    given = error.get("input")
+    if kind == "extra_forbidden":
+        return "unknown key"
+    if kind == "missing":
+        return "missing required key"
+    message = _expectation(error)
+    if kind == "union_tag_invalid":
+        context = error.get("ctx", {})
+        return (f"expected {context.get('discriminator', 'a tag')} to be one of "
+                f"{context.get('expected_tags', '')} (got {context.get('tag')!r})")
+    if kind == "union_tag_not_found":
+        return f"missing key {error.get('ctx', {}).get('discriminator', 'type')}"
+    if isinstance(given, dict | list):
+        return message
+    return f"{message} (got {given!r})"
+
+
+#: how pydantic names the members of a plain (not discriminated) union in an error's loc
+_MEMBER_TAG = re.compile(r"^(constrained-[a-z]+|float|int|bool|str|none|[a-z_-]+\[.*\])$")
+
+
+def _member_index(loc: Sequence[Any]) -> int | None:
+    for index, part in enumerate(loc):
+        if isinstance(part, str) and _MEMBER_TAG.match(part) and index > 0:
+            return index
+    return None
+
+
+def _union_message(key: str, branches: list[dict[str, Any]], depth: int) -> str:
+    """One line for a value no member of a union accepts: the member that got furthest
+    (e.g. a bad item inside a matrix), else every member's expectation."""
+    longest = max(len(b["loc"]) for b in branches)
+    if longest > depth + 1:
+        deepest = next(b for b in branches if len(b["loc"]) == longest)
+        loc = list(deepest["loc"][:depth]) + list(deepest["loc"][depth + 1:])
+        return f"{_key_path(loc, _UNION_TAGS)}: {_describe(deepest)}"
+    expected: list[str] = []
+    for branch in branches:
+        text = re.sub(r"^expected ", "", _expectation(branch).split(",")[0])
+        if text not in expected:
+            expected.append(text)
+    return f"{key}: expected {' or '.join(expected)} (got {branches[0].get('input')!r})"
+
+
+def _format_validation_error(file: str, error: ValidationError) -> str:
+    errors = error.errors()
+    first = errors[0]
+    loc = list(first["loc"])
+    if first["type"] == "extra_forbidden" and loc:
+        key = loc[-1]
+        where = _key_path(loc[:-1], _UNION_TAGS)
+        parent = "" if where == "(top level)" else f" in {where}"
+        return f"{file}: unknown key {key!r}{parent}"
+    depth = _member_index(loc)
+    if depth is not None:  # pydantic reports each member of the union separately
+        prefix = tuple(loc[:depth])
+        branches = [e for e in errors if tuple(e["loc"][:depth]) == prefix
+                    and _member_index(e["loc"]) == depth]
+        message = _union_message(_key_path(prefix, _UNION_TAGS), branches, depth)
+        more = len(errors) - len(branches)
+    else:
+        message = f"{_key_path(loc, _UNION_TAGS)}: {_describe(first)}"
+        more = len(errors) - 1
+    suffix = f" (and {more} more error{'s' if more > 1 else ''})" if more else ""
+    return f"{file}: {message}{suffix}"
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """``"a.b[0].c=value"`` → (``["a", "b", "0", "c"]``, value parsed as TOML, else str)."""
+    if "=" not in text:
+        raise ScenarioError(f"--set {text!r}: expected KEY=VALUE (e.g. model.n_clusters=8)")
+    key, raw = text.split("=", 1)
+    key = key.strip()
+    parts = [p for p in re.split(r"\.|\[|\]", key) if p]
+    if not parts:
+        raise ScenarioError(f"--set {text!r}: empty key")
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError as error:
+        if raw.strip().startswith(("{", "[", '"', "'")):  # meant as TOML, not a bare word
+            reason = re.sub(r" \(at line \d+, column \d+\)", "", str(error))
+            raise ScenarioError(f"--set {text!r}: the value is not valid TOML ({reason})"
+                                ) from None
+        value = raw.strip()
+    return parts, value
+
+
+def apply_override(data: dict[str, Any], parts: list[str], value: Any, text: str) -> None:
+    """Set ``value`` at key path ``parts`` in the raw TOML data (lists by index or name)."""
+    node: Any = data
+    for depth, part in enumerate(parts):
+        last = depth == len(parts) - 1
+        where = _override_path(parts[:depth + 1])
+        if isinstance(node, list):
+            index = _list_index(node, part)
+            if index is None:
+                raise ScenarioError(f"--set {text}: {where}: no list item {part!r} (give an "
+                                    f"index 0..{len(node) - 1} or a name)")
+            if last:
+                node[index] = value
+            else:
+                node = node[index]
+        elif isinstance(node, dict):
+            if last:
+                node[part] = value
+            else:
+                node = node.setdefault(part, {})
+        else:
+            raise ScenarioError(f"--set {text}: {_override_path(parts[:depth])} is a value, not a "
+                                f"table")
+
+
+def _override_path(parts: Sequence[str]) -> str:
+    """``["phases", "5", "duration"]`` → ``phases[5].duration``."""
+    path = ""
+    for part in parts:
+        path += f"[{part}]" if re.fullmatch(r"-?\d+", part) else ("." if path else "") + part
+    return path
+
+
+def _list_index(items: list[Any], part: str) -> int | None:
+    if re.fullmatch(r"-?\d+", part):
+        index = int(part)
+        return index if -len(items) <= index < len(items) else None
+    for index, item in enumerate(items):
+        if isinstance(item, dict) and item.get("name") == part:
+            return index
+    return None
+
+
+def load_scenario(path: str | Path, overrides: Sequence[str] = (),
+                  check_fmus: bool = True) -> Scenario:
+    """Read, override, validate a scenario file; with ``check_fmus`` also check that every
+    FMU exists and that every variable named exists in its modelDescription."""
+    path = Path(path)
+    file = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError(f"{file}: scenario file not found") from None
+    except (OSError, UnicodeDecodeError) as error:
+        raise ScenarioError(f"{file}: cannot read scenario file: {error}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise ScenarioError(f"{file}: invalid TOML: {error}") from None
+    for item in overrides:
+        parts, value = parse_override(item)
+        apply_override(data, parts, value, item)
+    data.setdefault("name", path.stem)
+    if "source" in data:
+        raise ScenarioError(f"{file}: unknown key 'source'")
+    data["source"] = file
+    try:
+        scenario = Scenario.model_validate(data)
+    except ValidationError as error:
+        raise ScenarioError(_format_validation_error(file, error)) from None
+    check_consistency(scenario)
+    if check_fmus:
+        check_plant_variables(scenario)
+    return scenario
