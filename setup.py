@@ -1,7 +1,7 @@
 """Package layout that pyproject.toml cannot express: ship ``fmus/`` as package data.
 
 The sources of the built-in FMUs live in ``fmus/<name>/`` at the top of the repository;
-they are installed as ``crm_cosim/fmu_sources/<name>/`` so that ``crm_cosim.fmus`` can
+they are installed as ``crm_cosim/fmu_sources/<name>/`` so that ``crm_cosim.builtin`` can
 build the FMUs after a plain (non-editable) ``pip install .``.  Build outputs are excluded.
 """
 

@@ -20,11 +20,11 @@ import time
 
 import numpy as np
 
+from crm_cosim.builtin import built_in_fmu
 from crm_cosim.control.excitation import SignalController
+from crm_cosim.cosim.fmu_plant import FMUPlant
 from crm_cosim.cosim.observers import TrajectoryRecorder
 from crm_cosim.cosim.orchestrator import Orchestrator
-from crm_cosim.cosim.plant import FMUPlant
-from crm_cosim.fmus import built_in_fmu
 from crm_cosim.reference import DT, TRAIN_SIGNAL
 
 

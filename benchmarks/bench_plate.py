@@ -29,8 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from crm_cosim.flow import plate as plate_module
-from crm_cosim.flow.plate import PlateFlow
+from crm_cosim.builtin.plate import plate as plate_module
+from crm_cosim.builtin.plate.solver import PlateFlow
 
 BYTES_PER_UPDATE = 144.0  # D2Q9 double precision: 9 loads + 9 stores of 8 bytes
 
@@ -109,8 +109,8 @@ def solver_speed(cells: int, threads: int, streaming: bool, steps: int = 200,
 
 def scenario_wall_time(path: Path) -> float:
     """Wall time of one run of a scenario (no log written)."""
-    from crm_cosim.flow.plate import PlateConfig, developed_flow
-    from crm_cosim.fmus import built_in_fmu
+    from crm_cosim.builtin import built_in_fmu
+    from crm_cosim.builtin.plate.solver import PlateConfig, developed_flow
     from crm_cosim.runner.run import run_scenario
     from crm_cosim.scenario import load_scenario
 

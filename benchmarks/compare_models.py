@@ -20,14 +20,14 @@ import time
 import numpy as np
 
 from crm_cosim import reference as ref
+from crm_cosim.builtin import built_in_fmu
 from crm_cosim.control import metrics
 from crm_cosim.control.controller import MPCController
 from crm_cosim.control.excitation import Constant, SignalController
 from crm_cosim.control.targets import ClusterMap, FlipperTarget, LobeTarget, PointTarget
+from crm_cosim.cosim.fmu_plant import FMUPlant
 from crm_cosim.cosim.orchestrator import Orchestrator
-from crm_cosim.cosim.plant import FMUPlant
 from crm_cosim.cosim.protocols import Observer
-from crm_cosim.fmus import built_in_fmu
 from crm_cosim.model.analysis import analyze_clusters
 from crm_cosim.model.baselines import DMDc, SINDYc
 from crm_cosim.model.crm import ClusterRegressionModel

@@ -119,7 +119,7 @@ def replay_command(args: Any) -> int:
 
 def fmu_build_command(names: Iterable[str], force: bool = False) -> int:
     """``crm-cosim fmu build [NAMES] [--force]``: build the built-in FMUs (default all)."""
-    from crm_cosim.fmus import built_in_fmu, get_fmu_spec, is_stale, registered_fmus
+    from crm_cosim.builtin import built_in_fmu, get_fmu_spec, is_stale, registered_fmus
 
     selected = list(names) or list(registered_fmus())
     for name in selected:
@@ -135,9 +135,9 @@ def fmu_build_command(names: Iterable[str], force: bool = False) -> int:
 
 def fmu_info_command(path_or_name: str) -> int:
     """``crm-cosim fmu info <file.fmu | name>``: print an FMU's interface."""
+    from crm_cosim.builtin import built_in_fmu, get_fmu_spec, registered_fmus
     from crm_cosim.cosim.fmi import describe_fmu
     from crm_cosim.errors import FMUError
-    from crm_cosim.fmus import built_in_fmu, get_fmu_spec, registered_fmus
 
     path = Path(path_or_name)
     if path_or_name in registered_fmus() and not path.exists():

@@ -25,6 +25,10 @@ returns non-finite numbers, the *fallback* applies — the previous plan shifted
 sample while it lasts, else the previous input, clipped to the bounds — and the result
 says so (``fallback``, ``success=False``).  The :mod:`crm_cosim.control.controller`
 turns that into an event for the observers.
+
+Why this module is long: the NLP, its exact reduction, the solver options, the time-cap
+callback and the fallback share one object's state (plan, warm start, multipliers) and
+are tested as one; split, each part would reach into the others' private state.
 """
 
 from __future__ import annotations

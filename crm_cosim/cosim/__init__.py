@@ -12,7 +12,7 @@ from typing import Any
 _HOMES = {
     "Trajectory": "observers", "TrajectoryRecorder": "observers",
     "Orchestrator": "orchestrator", "PhaseResult": "orchestrator",
-    "FMUPlant": "plant", "Plant": "plant", "ReplayPlant": "plant",
+    "FMUPlant": "fmu_plant", "Plant": "plant", "ReplayPlant": "replay_plant",
     "describe_fmu": "fmi", "read_fmu": "fmi",
     "Controller": "protocols", "Event": "protocols", "Observer": "protocols",
     "PlantInfo": "protocols", "RunContext": "protocols", "RunInfo": "protocols",

@@ -183,7 +183,8 @@ def build_plants(scenario: Scenario, info: dict[str, dict[str, Any]],
     ``image_dirs`` gives the directory each plant with ``images`` writes its images to
     (plants without an entry write none: the FMU's directory parameter stays unset).
     """
-    from crm_cosim.cosim.plant import FMUPlant, ReplayPlant
+    from crm_cosim.cosim.fmu_plant import FMUPlant
+    from crm_cosim.cosim.replay_plant import ReplayPlant
 
     plants = []
     for spec in scenario.plants:

@@ -148,9 +148,9 @@ def resolve_fmu_path(scenario: Scenario, plant: PlantSpec) -> Path:
     """The ``.fmu`` file of a plant: the built-in one (built if needed) or the given path,
     relative to the scenario file."""
     if plant.built_in:
-        from crm_cosim import fmus
+        from crm_cosim import builtin
 
-        return Path(fmus.built_in_fmu(plant.fmu, fmi_version=plant.fmi_version or "2.0",
+        return Path(builtin.built_in_fmu(plant.fmu, fmi_version=plant.fmi_version or "2.0",
                                       kind=plant.kind.upper()))
     return _relative_to_scenario(scenario, plant.source)
 

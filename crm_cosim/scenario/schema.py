@@ -16,10 +16,10 @@ from pydantic import (
 
 
 def built_in_plants() -> tuple[str, ...]:
-    """Names of the built-in FMUs (from the registry in :mod:`crm_cosim.fmus`)."""
-    from crm_cosim import fmus
+    """Names of the built-in FMUs (from the registry in :mod:`crm_cosim.builtin`)."""
+    from crm_cosim import builtin
 
-    return fmus.registered_fmus()
+    return builtin.registered_fmus()
 
 
 class _Spec(BaseModel):

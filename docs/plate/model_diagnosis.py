@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from crm_cosim.builtin.plate.solver import PlateConfig, developed_flow
 from crm_cosim.control.excitation import SchroederSweep, Sine
-from crm_cosim.flow.plate import PlateConfig, developed_flow
 from crm_cosim.model.baselines import DMDc
 from crm_cosim.model.crm import ClusterRegressionModel
 from crm_cosim.model.regression import central_difference

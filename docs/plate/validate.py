@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from crm_cosim.flow.analysis import shedding_statistics
-from crm_cosim.flow.plate import PlateConfig, developed_flow
+from crm_cosim.builtin.plate.analysis import shedding_statistics
+from crm_cosim.builtin.plate.solver import PlateConfig, developed_flow
 
 HERE = Path(__file__).resolve().parent
 SPINUP = 80.0

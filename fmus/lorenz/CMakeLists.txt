@@ -3,7 +3,7 @@
 #   cmake -S fmus/lorenz -B <dir> -DFMI_VERSION=2 -DFMI_HEADERS_DIR=<dir with fmi2Functions.h>
 #   cmake --build <dir> --config Release
 #
-# crm_cosim.fmus uses this when no C compiler can be called directly (e.g. MSVC on
+# crm_cosim.builtin uses this when no C compiler can be called directly (e.g. MSVC on
 # Windows) or when CRM_COSIM_FMU_BUILD_TOOL=cmake; it then packs the library into the FMU.
 cmake_minimum_required(VERSION 3.15)
 project(lorenz C)

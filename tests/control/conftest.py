@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from crm_cosim import reference as ref
+from crm_cosim.builtin import built_in_fmu
 from crm_cosim.control.excitation import SignalController
+from crm_cosim.cosim.fmu_plant import FMUPlant
 from crm_cosim.cosim.orchestrator import Orchestrator
-from crm_cosim.cosim.plant import FMUPlant
-from crm_cosim.fmus import built_in_fmu
 
 from .helpers import IdentityModel, RunObserver, lorenz_dynamics
 

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from crm_cosim.builtin import built_in_fmu
 from crm_cosim.cosim.protocols import Observer
-from crm_cosim.fmus import built_in_fmu
 
 
 @pytest.fixture(scope="session")

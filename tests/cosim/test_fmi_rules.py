@@ -8,10 +8,11 @@ from types import SimpleNamespace
 
 import pytest
 
+from crm_cosim.builtin import built_in_fmu
 from crm_cosim.cosim import fmi
-from crm_cosim.cosim.plant import FMUPlant, read_fmu
+from crm_cosim.cosim.fmi import read_fmu
+from crm_cosim.cosim.fmu_plant import FMUPlant
 from crm_cosim.errors import FMUError, ScenarioError
-from crm_cosim.fmus import built_in_fmu
 from crm_cosim.scenario import load_scenario
 
 FIXED_POINT = Path(__file__).resolve().parents[2] / "scenarios" / "lorenz_fixed_point.toml"

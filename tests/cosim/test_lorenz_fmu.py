@@ -12,11 +12,11 @@ import pytest
 from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
 
-from crm_cosim import fmus
+from crm_cosim.builtin import registry as fmus
 from crm_cosim.cli import main
 from crm_cosim.control.excitation import Constant, SignalController
+from crm_cosim.cosim.fmu_plant import FMUPlant
 from crm_cosim.cosim.orchestrator import Orchestrator
-from crm_cosim.cosim.plant import FMUPlant
 from crm_cosim.errors import FMUBuildError
 from crm_cosim.reference import TRAIN_SIGNAL, X0, lorenz_rhs, simulate_lorenz
 

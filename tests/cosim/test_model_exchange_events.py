@@ -11,9 +11,9 @@ import fmpy
 import numpy as np
 import pytest
 
+from crm_cosim.builtin.registry import compile_shared_library, fmi_headers_dir
+from crm_cosim.cosim.fmu_plant import FMUPlant
 from crm_cosim.cosim.orchestrator import Orchestrator
-from crm_cosim.cosim.plant import FMUPlant
-from crm_cosim.fmus import compile_shared_library, fmi_headers_dir
 
 DATA = Path(__file__).parent / "data"
 G, E = 9.81, 0.8

@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 
 from crm_cosim.control.excitation import Constant, SignalController, Sine
+from crm_cosim.cosim.fmu_plant import FMUPlant
 from crm_cosim.cosim.orchestrator import Orchestrator
-from crm_cosim.cosim.plant import FMUPlant, Plant
+from crm_cosim.cosim.plant import Plant
 from crm_cosim.errors import (
     ControllerError,
     FMUError,

@@ -25,7 +25,8 @@ VALGRIND = shutil.which("valgrind")
 _SCRIPT = textwrap.dedent("""
     import sys
     from fmpy import simulate_fmu
-    from crm_cosim.cosim.plant import FMUPlant, release_loaded_pythonfmu_runtimes
+    from crm_cosim.cosim.fmu_plant import FMUPlant
+    from crm_cosim.cosim.pythonfmu import release_loaded_pythonfmu_runtimes
 
     path, mode = sys.argv[1], sys.argv[2]
     if mode == "plant":  # what crm-cosim runs do: FMUPlant.terminate releases

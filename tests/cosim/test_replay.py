@@ -7,7 +7,7 @@ import pytest
 
 from crm_cosim.control.excitation import Constant, SignalController
 from crm_cosim.cosim.orchestrator import Orchestrator
-from crm_cosim.cosim.plant import ReplayPlant
+from crm_cosim.cosim.replay_plant import ReplayPlant
 from crm_cosim.errors import PlantError
 
 

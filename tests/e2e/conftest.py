@@ -181,7 +181,7 @@ target = { kind = "point", point = [0.5, 0.0, 0.0] }
 
 @pytest.fixture(scope="session")
 def lorenz_fmu() -> Path:
-    from crm_cosim.fmus import built_in_fmu
+    from crm_cosim.builtin import built_in_fmu
 
     return Path(built_in_fmu("lorenz", "2.0"))
 

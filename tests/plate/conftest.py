@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from crm_cosim.flow.plate import PlateConfig, PlateFlow, developed_flow
+from crm_cosim.builtin.plate.solver import PlateConfig, PlateFlow, developed_flow
 
 COARSE = PlateConfig(cells_per_chord=16, collision="cumulant")
 SPINUP = 80.0  # the FMU's default, so the FMU reuses the same cached checkpoint
@@ -18,7 +18,7 @@ def _release_pythonfmu_at_session_end():
     loaded with its runtime unreleased; release it so pytest's own exit cannot corrupt
     the heap (docs/plate.md, "Known problem: intermittent abort at exit")."""
     yield
-    from crm_cosim.cosim.plant import release_loaded_pythonfmu_runtimes
+    from crm_cosim.cosim.pythonfmu import release_loaded_pythonfmu_runtimes
 
     release_loaded_pythonfmu_runtimes()
 
@@ -42,6 +42,6 @@ def coarse_flow(developed_state: tuple[PlateConfig, dict]) -> PlateFlow:
 @pytest.fixture(scope="session")
 def plate_fmu(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The plate FMU built once per session from the package sources."""
-    from crm_cosim.flow.build import build_plate_fmu
+    from crm_cosim.builtin.plate.build import build_plate_fmu
 
     return build_plate_fmu(tmp_path_factory.mktemp("plate_fmu"))

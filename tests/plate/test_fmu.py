@@ -103,7 +103,7 @@ def test_fmu_bad_parameter_fails_initialisation_with_the_reason(plate_fmu):
 
 
 def test_registry_builds_the_plate_fmu(monkeypatch, tmp_path):
-    from crm_cosim.fmus import built_in_fmu, is_stale, registered_fmus
+    from crm_cosim.builtin import built_in_fmu, is_stale, registered_fmus
 
     monkeypatch.setenv("CRM_COSIM_FMU_DIR", str(tmp_path))
     assert "plate" in registered_fmus()
@@ -124,14 +124,14 @@ def test_a_finished_plate_plant_leaves_the_host_imports_clean(plate_fmu, tmp_pat
 
     script = f"""
 import sys, zipfile
-from crm_cosim.cosim.plant import FMUPlant
+from crm_cosim.cosim.fmu_plant import FMUPlant
 assert "pythonfmu" not in sys.modules
 plant = FMUPlant({str(plate_fmu)!r}, name="plate", parameters={COARSE!r})
 plant.initialize(0.0)
 plant.step(0.0, 0.05)
 plant.terminate()
 assert not [p for p in sys.path if "crm-cosim-fmu-" in p], sys.path
-from crm_cosim.flow.build import build_plate_fmu
+from crm_cosim.builtin.plate.build import build_plate_fmu
 names = zipfile.ZipFile(build_plate_fmu({str(tmp_path)!r})).namelist()
 assert "binaries/linux64/plate.so" in names, names
 print("clean")

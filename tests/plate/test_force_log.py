@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from crm_cosim.errors import LogError
-from crm_cosim.flow.force_log import (
+from crm_cosim.model.crm import ClusterRegressionModel
+from crm_cosim.runner.force_log import (
     LOG_STEP,
     SHIPPED_LOG,
     ForceLog,
@@ -15,7 +16,6 @@ from crm_cosim.flow.force_log import (
     replay_force_log,
     write_force_log,
 )
-from crm_cosim.model.crm import ClusterRegressionModel
 
 LIVE_DURATION = 12.0  # c/U: three shedding cycles, 240 samples
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from crm_cosim.flow.plate import PlateParameterError, png_bytes, vorticity_image
+from crm_cosim.builtin.plate.solver import PlateParameterError, png_bytes, vorticity_image
 from crm_cosim.recording.images import ImageDirectoryRecorder
 from tests.plate.conftest import SPINUP
 
@@ -107,7 +107,7 @@ def test_image_directory_recorder_logs_files_in_time_order_and_deletes_them(tmp_
 def test_image_directory_removed_mid_run_is_one_plant_error(plate_fmu, tmp_path):
     import shutil
 
-    from crm_cosim.cosim.plant import FMUPlant
+    from crm_cosim.cosim.fmu_plant import FMUPlant
     from crm_cosim.errors import PlantError
 
     folder = tmp_path / "images"

@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from crm_cosim.flow.force_log import LOG_STEP, SHIPPED_LOG, read_force_log
 from crm_cosim.model.crm import ClusterRegressionModel
+from crm_cosim.runner.force_log import LOG_STEP, SHIPPED_LOG, read_force_log
 
 HORIZON = 1.0  # c/U: the MPC's prediction horizon (n_p = 10 at period 0.1)
 N_H = round(HORIZON / LOG_STEP)

@@ -5,10 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from crm_cosim.errors import CrmCosimError
-from crm_cosim.flow import plate as plate_module
-from crm_cosim.flow.analysis import shedding_statistics, upward_crossings
-from crm_cosim.flow.plate import (
+from crm_cosim.builtin.plate import plate as plate_module
+from crm_cosim.builtin.plate.analysis import shedding_statistics, upward_crossings
+from crm_cosim.builtin.plate.solver import (
     PlateConfig,
     PlateFlow,
     PlateParameterError,
@@ -17,6 +16,7 @@ from crm_cosim.flow.plate import (
     momentum_coefficient,
     staircase_cells,
 )
+from crm_cosim.errors import CrmCosimError
 
 
 def record(flow: PlateFlow, duration: float, jet: float = 0.0, dt: float = 0.05):

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 from mcap.reader import make_reader
 
-from crm_cosim.cosim.plant import ReplayPlant
+from crm_cosim.cosim.replay_plant import ReplayPlant
 from crm_cosim.recording import read_log
 from tests.runner.conftest import FIXED_POINT, ROOT, SHORT, ShortRun, cli, overrides
 from tests.runner.logcheck import check_log

@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from crm_cosim.builtin import built_in_fmu
 from crm_cosim.errors import ScenarioError
-from crm_cosim.fmus import built_in_fmu
 from crm_cosim.recording import read_log
 from crm_cosim.scenario import load_scenario
 from tests.runner.conftest import SHORT_PIPELINE, ShortRun, cli

@@ -236,7 +236,7 @@ def test_file_that_is_not_an_fmu(tmp_path: Path) -> None:
 def test_fmi_version_of_an_external_fmu_must_match(tmp_path: Path) -> None:
     import shutil
 
-    from crm_cosim.fmus import built_in_fmu
+    from crm_cosim.builtin import built_in_fmu
 
     shutil.copy(built_in_fmu("lorenz", fmi_version="2.0"), tmp_path / "lorenz2.fmu")
     path = _with_fmu(tmp_path, 'fmu = "lorenz2.fmu"', '\nfmi_version = "3.0"')

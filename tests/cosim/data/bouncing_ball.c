@@ -1,6 +1,6 @@
 /*
  * Test-only FMI 2.0 Model Exchange FMU with events, to exercise the event handling of
- * crm_cosim.cosim.plant.FMUPlant: a ball falling under gravity (states h, v), bouncing
+ * crm_cosim.cosim.fmu_plant.FMUPlant: a ball falling under gravity (states h, v), bouncing
  * at h = 0 (state event, restitution e) and kicked upwards by dv at t = t_kick (time event).
  */
 #include <math.h>

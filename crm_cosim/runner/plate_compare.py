@@ -5,7 +5,7 @@ mean and variance of C_L and C_D, mean C_mu, the actuation frequency against the
 shedding frequency, and the cluster residence (fraction of time and mean stay per visit)
 under the run's fitted model.
 
-Usage: ``PYTHONPATH=. python -m crm_cosim.flow.compare logs/plate_high_lift-*.mcap``
+Usage: ``PYTHONPATH=. python -m crm_cosim.runner.plate_compare logs/plate_high_lift-*.mcap``
 (add ``--plot fig.png`` and/or ``--json out.json``).
 """
 
@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from crm_cosim.builtin.plate.analysis import shedding_statistics, upward_crossings
 from crm_cosim.errors import CrmCosimError, LogError
-from crm_cosim.flow.analysis import shedding_statistics, upward_crossings
 from crm_cosim.model.base import is_cluster_model
 
 PAPER = {
@@ -183,7 +183,7 @@ def plot_comparison(replay: Any, result: dict[str, Any], path: str | Path,
 
 def main(argv: list[str] | None = None) -> int:
     """Command line: print (and optionally plot / save) the comparison of a run's log."""
-    parser = argparse.ArgumentParser(prog="python -m crm_cosim.flow.compare")
+    parser = argparse.ArgumentParser(prog="python -m crm_cosim.runner.plate_compare")
     parser.add_argument("log")
     parser.add_argument("--plot")
     parser.add_argument("--json")

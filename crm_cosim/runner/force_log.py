@@ -3,11 +3,11 @@
 The log is made by the project: :func:`record_plate_run` steps the built-in plate FMU with
 the cosim orchestrator under a Schroeder-phased jet signal and returns the samples;
 :func:`write_force_log` stores them as CSV (``time, u_jet, C_L, C_L_dot, C_D``), the
-format the :class:`~crm_cosim.cosim.plant.ReplayPlant` replays.  Row ``k`` holds the
+format the :class:`~crm_cosim.cosim.replay_plant.ReplayPlant` replays.  Row ``k`` holds the
 outputs at ``t_k`` and the jet input applied from ``t_k`` on (zero-order hold), which is
 how a model is fitted on ``(x(t_k), u(t_k))``.
 
-Regenerate the shipped log with ``PYTHONPATH=. python -m crm_cosim.flow.force_log``.
+Regenerate the shipped log with ``PYTHONPATH=. python -m crm_cosim.runner.force_log``.
 """
 
 from __future__ import annotations
@@ -19,10 +19,10 @@ from typing import Any
 
 import numpy as np
 
+from crm_cosim.builtin import fmu_source_dir
 from crm_cosim.control.excitation import SchroederSweep, Signal, SignalController
 from crm_cosim.cosim.protocols import Observer
 from crm_cosim.errors import LogError
-from crm_cosim.fmus import fmu_source_dir
 
 COLUMNS = ("time", "u_jet", "C_L", "C_L_dot", "C_D")
 FEATURES = ("C_L", "C_L_dot", "C_D")
@@ -79,9 +79,9 @@ def record_plate_run(duration: float = LOG_DURATION, step_size: float = LOG_STEP
                      parameters: Mapping[str, Any] | None = None,
                      fmu: str | Path | None = None) -> ForceLog:
     """Run the plate FMU under ``signal`` for ``duration`` c/U and return its samples."""
+    from crm_cosim.builtin import built_in_fmu
+    from crm_cosim.cosim.fmu_plant import FMUPlant
     from crm_cosim.cosim.orchestrator import Orchestrator
-    from crm_cosim.cosim.plant import FMUPlant
-    from crm_cosim.fmus import built_in_fmu
 
     path = Path(fmu) if fmu is not None else built_in_fmu("plate", "2.0", kind="CS")
     plant = FMUPlant(path, name="plate", inputs=["u_jet"], outputs=list(FEATURES),
@@ -133,7 +133,7 @@ def replay_force_log(path: str | Path, step_size: float = LOG_STEP) -> ForceLog:
     (the "replayed DNS force log" plant path).
     """
     from crm_cosim.cosim.orchestrator import Orchestrator
-    from crm_cosim.cosim.plant import ReplayPlant
+    from crm_cosim.cosim.replay_plant import ReplayPlant
 
     recorded = read_force_log(path)
     plant = ReplayPlant(path, name="plate_log", outputs=["u_jet", *FEATURES])

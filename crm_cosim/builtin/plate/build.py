@@ -1,7 +1,7 @@
 """Build the plate FMU (FMI 2.0 Co-Simulation) from the sources in this package.
 
 The FMU is a pythonfmu slave (``plate_fmu.py``) with a copy of the solver
-(``plate.py`` as ``resources/plate_solver.py``), so a host that cannot import
+(``solver.py`` as ``resources/plate_solver.py``), so a host that cannot import
 ``crm_cosim`` still runs it (it needs Python with numpy and lbmpy).
 """
 
@@ -68,7 +68,7 @@ def build_plate_fmu_to(target: Path | str) -> None:
         work = Path(tmp)
         script = work / "plate_fmu.py"
         shutil.copy2(HERE / "plate_fmu.py", script)
-        shutil.copy2(HERE / "plate.py", work / "plate_solver.py")
+        shutil.copy2(HERE / "solver.py", work / "plate_solver.py")
         try:
             fmu = FmuBuilder.build_FMU(
                 script, dest=work / "out", project_files=[work / "plate_solver.py"],

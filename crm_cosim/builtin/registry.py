@@ -17,8 +17,8 @@ C FMUs are compiled by calling the C compiler directly (``$CC``, else ``cc``, ``
 with the FMU's ``CMakeLists.txt``.  ``CRM_COSIM_FMU_BUILD_TOOL=cmake`` (or ``cc``) forces one
 of them.  The FMI headers are the ones FMPy ships (``fmpy/c-code``).
 
-Other areas register their FMUs with :func:`register_fmu` (e.g. the flow plant, built with
-pythonfmu).
+Both built-in FMUs register here: ``lorenz`` (C, compiled) and ``plate`` (the lattice
+Boltzmann flow of :mod:`crm_cosim.builtin.plate`, packed with PythonFMU).
 """
 
 from __future__ import annotations
@@ -92,7 +92,7 @@ def get_fmu_spec(name: str) -> BuiltInFMU:
 
 # ---- locations ------------------------------------------------------------------------
 
-_PACKAGE_DIR = Path(__file__).resolve().parent
+_PACKAGE_DIR = Path(__file__).resolve().parents[1]  # crm_cosim/
 
 
 def fmu_sources_root() -> Path:
@@ -341,15 +341,16 @@ register_fmu(BuiltInFMU(
 
 
 def _build_plate(spec: BuiltInFMU, version: str, target: Path) -> None:
-    """Build the pythonfmu plate-flow FMU (sources in ``crm_cosim/flow``) into ``target``."""
-    from crm_cosim.flow.build import build_plate_fmu_to
+    """Build the pythonfmu plate-flow FMU (sources in ``crm_cosim/builtin/plate``) into
+    ``target``."""
+    from crm_cosim.builtin.plate.build import build_plate_fmu_to
 
     build_plate_fmu_to(target)
 
 
 def _plate_sources() -> tuple[Path, ...]:
-    flow = _PACKAGE_DIR / "flow"
-    return tuple(flow / name for name in ("plate.py", "plate_fmu.py", "build.py"))
+    plate = Path(__file__).resolve().parent / "plate"
+    return tuple(plate / name for name in ("solver.py", "plate_fmu.py", "build.py"))
 
 
 register_fmu(BuiltInFMU(

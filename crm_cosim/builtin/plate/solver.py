@@ -21,6 +21,10 @@ The solver behind the built-in ``plate`` FMU (paper Section 3.2, Appendix E).
   frequency).
 
 The module imports only numpy, sympy and lbmpy/pystencils, so the FMU can ship a copy.
+
+Why this module is long: the plate FMU ships this file as one resource
+(``resources/plate_solver.py``) that must run without crm_cosim installed, so the solver,
+its generated kernels and its checkpoint cache stay in one file.
 """
 
 from __future__ import annotations

@@ -21,7 +21,7 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Intege
 from pythonfmu.enums import Fmi2Status
 
 try:  # the project's solver when crm_cosim is importable, else the copy in resources/
-    from crm_cosim.flow.plate import (
+    from crm_cosim.builtin.plate.solver import (
         DEFAULT_VORTICITY_RANGE,
         PlateConfig,
         PlateParameterError,
