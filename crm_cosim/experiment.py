@@ -13,10 +13,12 @@ import contextlib
 import datetime as _dt
 import importlib
 import math
+import os
 import shutil
 import signal
 import sys
 import tempfile
+import threading
 import time
 import warnings
 from collections.abc import Iterator, Sequence
@@ -725,6 +727,15 @@ class _Run:
         self.interrupts = InterruptGate()
 
 
+def _importing(frame: Any) -> bool:
+    """Whether the interrupted code is inside an import (importlib's frames on the stack)."""
+    while frame is not None:
+        if frame.f_code.co_filename.startswith("<frozen importlib"):
+            return True
+        frame = frame.f_back
+    return False
+
+
 class InterruptGate:
     """How Ctrl-C (SIGINT) reaches a run without ever cutting a log write in half.
 
@@ -733,7 +744,8 @@ class InterruptGate:
     ``KeyboardInterrupt`` raised inside the recorder could leave a chunk half written);
     a press after that, when the step still has not returned (a hung plant), stops at
     once.  Between phases (a model fit has no step to stop at) a Ctrl-C stops at once,
-    except inside :meth:`deferred` sections (log writes), where it is raised at their end.
+    except inside :meth:`deferred` sections (log writes), where it is raised at their end,
+    and inside an import, where the signal is delivered again 50 ms later.
     """
 
     force_after = 1.0
@@ -758,6 +770,13 @@ class InterruptGate:
         self.requested = True
         if self._depth:
             self._pending = True
+            return
+        if _importing(frame):
+            # a KeyboardInterrupt inside an import (the fit's first ``import sklearn``)
+            # leaves half-initialised modules behind: deliver the signal again shortly
+            timer = threading.Timer(0.05, os.kill, (os.getpid(), signal.SIGINT))
+            timer.daemon = True
+            timer.start()
             return
         raise KeyboardInterrupt
 

@@ -54,3 +54,36 @@ def test_between_phases_a_press_stops_at_once_but_not_inside_a_log_write():
     assert written == ["the whole record"]
     with gate.deferred():  # nothing pending: nothing raised
         pass
+
+
+def test_a_press_inside_an_import_is_delivered_again_later(monkeypatch):
+    """A KeyboardInterrupt inside ``import sklearn`` (the fit's first import) left modules
+    half-initialised: a traceback, or death by SIGINT, instead of exit 130."""
+    from types import SimpleNamespace
+
+    import crm_cosim.experiment as experiment
+
+    timers = []
+
+    class Timer:
+        def __init__(self, delay, function, args):
+            timers.append((delay, function, args))
+            self.daemon = False
+
+        def start(self):
+            pass
+
+    monkeypatch.setattr(experiment.threading, "Timer", Timer)
+    gate, orchestrator = InterruptGate(), _Orchestrator()
+    gate.orchestrator = orchestrator
+    orchestrator.phase = None
+    inner = SimpleNamespace(f_code=SimpleNamespace(co_filename="sklearn/__init__.py"),
+                            f_back=SimpleNamespace(
+                                f_code=SimpleNamespace(co_filename="<frozen importlib._bootstrap>"),
+                                f_back=None))
+    gate.on_sigint(2, inner)  # no KeyboardInterrupt now
+    assert gate.requested and len(timers) == 1 and timers[0][0] == 0.05
+    outside = SimpleNamespace(f_code=SimpleNamespace(co_filename="crm_cosim/model/crm.py"),
+                              f_back=None)
+    with pytest.raises(KeyboardInterrupt):
+        gate.on_sigint(2, outside)  # the re-delivered press, once the import is done
