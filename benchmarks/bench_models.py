@@ -39,7 +39,7 @@ def main() -> None:
         "CRM idw": ClusterRegressionModel(decomposition="idw"),
         "CRM knn (3)": ClusterRegressionModel(decomposition="knn"),
         "CRM lasso": ClusterRegressionModel(decomposition="lasso"),
-        "CRM pinv λ=0.1 (STLSQ)": ClusterRegressionModel(decomposition="pinv", sparsity=0.1),
+        "CRM pinv λ=0.1 (STLSQ)": ClusterRegressionModel(decomposition="pinv", threshold=0.1),
         "SINDYc": SINDYc(),
         "SINDYc λ=0 (lstsq)": SINDYc(threshold=0.0),
         "DMDc": DMDc(),

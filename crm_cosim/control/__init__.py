@@ -24,7 +24,7 @@ _LAZY = {
     "LobeTarget": "crm_cosim.control.targets",
     "PointTarget": "crm_cosim.control.targets",
     "Target": "crm_cosim.control.targets",
-    "lobe_centre": "crm_cosim.control.targets",
+    "lobe_center": "crm_cosim.control.targets",
     "lobe_members": "crm_cosim.control.targets",
     "make_target": "crm_cosim.control.targets",
 }

@@ -384,8 +384,10 @@ def lobe_members(clusters: ClusterMap, lobe: str | int, feature: int | str = 0,
     return members
 
 
-def lobe_centre(clusters: ClusterMap, lobe: str | int, feature: int | str = 0) -> int:
+def lobe_center(clusters: ClusterMap | None, lobe: str | int, feature: int | str = 0) -> int:
     """The (non-flipper) cluster of a lobe nearest to the mean of the lobe's centroids."""
+    if clusters is None:
+        raise ControllerError("lobe targets need the model's cluster communities")
     members = lobe_members(clusters, lobe, feature)
     points = clusters.centroids[members]
     return int(members[int(np.argmin(np.linalg.norm(points - points.mean(axis=0), axis=1)))])

@@ -9,7 +9,7 @@ Pipeline of :meth:`ClusterRegressionModel.fit`:
 4. the polynomial library Θ of ``[W, v]`` (v the normalised input) with a constant, up to
    ``poly_order``, pruned to its linearly independent columns by QR with column pivoting;
 5. ``Ẇ`` from the given feature derivatives or by 4th-order finite differences;
-6. the regression ``Ẇ = Θ_m Ξ`` (least squares, STLSQ or Lasso with λ = ``sparsity``).
+6. the regression ``Ẇ = Θ_m Ξ`` (least squares, STLSQ or Lasso with λ = ``threshold``).
 
 Prediction integrates ``Ẇ = Θ_m(W, v) Ξ`` with RK4, input held per step, and maps back with
 ``x = x_min + x_range ⊙ (reconstruct W)``.  :meth:`dynamics` exposes exactly these arrays
@@ -71,7 +71,8 @@ class ClusterRegressionModel(ClusterModel):
     Args:
         n_clusters: K, the number of k-means clusters.
         poly_order: highest total degree p of the library of ``[W, u]``.
-        sparsity: λ of the regression (0: least squares).
+        threshold: λ of the regression (0: least squares; the STLSQ threshold, the Lasso
+            penalty).
         decomposition: ``"pinv"`` (authors), ``"idw"``, ``"knn"`` or ``"lasso"``; see
             :mod:`crm_cosim.model.decomposition`.
         normalize: min–max normalise features and inputs (else use them as they are).
@@ -95,7 +96,7 @@ class ClusterRegressionModel(ClusterModel):
     ``x_min_``/``x_range_``, ``u_min_``/``u_range_``, ``n_features_in_``, ``n_inputs_``.
     """
 
-    def __init__(self, n_clusters: int = 10, poly_order: int = 2, sparsity: float = 0.0,
+    def __init__(self, n_clusters: int = 10, poly_order: int = 2, threshold: float = 0.0,
                  decomposition: str = "pinv", normalize: bool = True,
                  random_state: int | None = 0, n_init: int = 10, optimizer: str = "stlsq",
                  qr_tol: float = 1e-10, n_neighbors: int = 3, idw_power: float = 2.0,
@@ -103,7 +104,7 @@ class ClusterRegressionModel(ClusterModel):
                  n_threads: int | None = 1) -> None:
         self.n_clusters = n_clusters
         self.poly_order = poly_order
-        self.sparsity = sparsity
+        self.threshold = threshold
         self.decomposition = decomposition
         self.normalize = normalize
         self.random_state = random_state
@@ -117,7 +118,7 @@ class ClusterRegressionModel(ClusterModel):
         self.n_threads = n_threads
 
     # ------------------------------------------------------------------ parameters
-    _PARAMS = ("n_clusters", "poly_order", "sparsity", "decomposition", "normalize",
+    _PARAMS = ("n_clusters", "poly_order", "threshold", "decomposition", "normalize",
                "random_state", "n_init", "optimizer", "qr_tol", "n_neighbors", "idw_power",
                "lasso_alpha", "max_iter", "n_threads")
 
@@ -155,7 +156,7 @@ class ClusterRegressionModel(ClusterModel):
         if self.optimizer not in OPTIMIZERS:
             raise ModelError(f"optimizer must be one of {', '.join(OPTIMIZERS)}, "
                              f"got {self.optimizer!r}")
-        for name in ("sparsity", "lasso_alpha"):
+        for name in ("threshold", "lasso_alpha"):
             value = getattr(self, name)
             if not np.isfinite(value) or value < 0:
                 raise ModelError(f"{name} must be a finite number >= 0, got {value!r}")
@@ -240,7 +241,7 @@ class ClusterRegressionModel(ClusterModel):
         self.library_terms_ = list(lib.term_names(self.exponents_,
                                                   self.latent_names_ + input_names))
         self.coefficients_ = fit_coefficients(Theta[:, self.kept_columns_], W_dot,
-                                              self.optimizer, self.sparsity)
+                                              self.optimizer, self.threshold)
         self._compiled = None
         return self
 
@@ -452,7 +453,10 @@ class ClusterRegressionModel(ClusterModel):
                 raise ModelError(f"array file {npz_path.name} does not match its checksum "
                                  f"(modified or corrupt)")
             model = cls()
-            model.set_params(**meta["params"])
+            params = dict(meta["params"])
+            if "sparsity" in params:  # model files written before the rename
+                params["threshold"] = params.pop("sparsity")
+            model.set_params(**params)
             model._check_params()
             with np.load(npz_path, allow_pickle=False) as data:
                 arrays = {name: data[name] for name in cls._ARRAYS}

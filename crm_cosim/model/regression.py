@@ -38,7 +38,7 @@ def second_order_difference(A: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 
 def fit_coefficients(Theta: np.ndarray, Y: np.ndarray, optimizer: str = "stlsq",
-                     sparsity: float = 0.0, max_iter: int = 20) -> np.ndarray:
+                     threshold: float = 0.0, max_iter: int = 20) -> np.ndarray:
     """Ξ (n_terms, n_targets) minimising ``½‖Y − Θ Ξ‖² + λ‖Ξ‖₁`` column by column.
 
     * ``lstsq``: plain least squares (λ ignored).
@@ -48,15 +48,15 @@ def fit_coefficients(Theta: np.ndarray, Y: np.ndarray, optimizer: str = "stlsq",
     * ``lasso``: scikit-learn's coordinate descent Lasso with ``alpha = λ`` (sklearn scales
       the squared error by 1/T).
     """
-    if optimizer == "lstsq" or (optimizer == "stlsq" and sparsity == 0.0):
+    if optimizer == "lstsq" or (optimizer == "stlsq" and threshold == 0.0):
         return np.linalg.lstsq(Theta, Y, rcond=None)[0]
     if optimizer == "stlsq":
-        return _stlsq(Theta, Y, sparsity, max_iter)
+        return _stlsq(Theta, Y, threshold, max_iter)
     if optimizer == "lasso":
         from sklearn.exceptions import ConvergenceWarning
         from sklearn.linear_model import Lasso
 
-        solver = Lasso(alpha=sparsity, fit_intercept=False, max_iter=50_000)
+        solver = Lasso(alpha=threshold, fit_intercept=False, max_iter=50_000)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ConvergenceWarning)
             solver.fit(Theta, Y)

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from crm_cosim.control import excitation
+from crm_cosim.control.targets import lobe_center
 from crm_cosim.cosim.protocols import RunContext
 from crm_cosim.errors import (
     ControllerError,
@@ -69,9 +70,6 @@ class ControllerGroup:
 
 
 # ------------------------------------------------------------------------- models
-_DECOMPOSITION = {"pinv": "pinv", "inverse_distance": "idw", "knn": "knn", "sparse": "lasso"}
-
-
 def build_model(spec: ModelSpec, seed: int) -> Any:
     """An unfitted model from its scenario table."""
     if spec.type == "crm":
@@ -79,14 +77,14 @@ def build_model(spec: ModelSpec, seed: int) -> Any:
 
         return ClusterRegressionModel(
             n_clusters=10 if spec.n_clusters == "auto" else spec.n_clusters,
-            poly_order=spec.order, sparsity=spec.threshold,
-            decomposition=_DECOMPOSITION[spec.coefficients], random_state=seed,
-            n_init=spec.n_init, optimizer=spec.regression, qr_tol=spec.qr_tolerance)
+            poly_order=spec.poly_order, threshold=spec.threshold,
+            decomposition=spec.decomposition, random_state=seed, n_init=spec.n_init,
+            optimizer=spec.optimizer, qr_tol=spec.qr_tol)
     from crm_cosim.model.baselines import DMDc, SINDYc
 
     if spec.type == "sindyc":
-        return SINDYc(poly_order=spec.order, threshold=spec.threshold,
-                      optimizer="stlsq" if spec.threshold > 0 else spec.regression)
+        return SINDYc(poly_order=spec.poly_order, threshold=spec.threshold,
+                      optimizer="stlsq" if spec.threshold > 0 else spec.optimizer)
     return DMDc(rank=spec.rank)
 
 
@@ -115,14 +113,14 @@ def build_target(spec: Any, clusters: Any, features: Sequence[str]) -> Any:
         return targets.ClusterTarget(spec.cluster)
     if kind == "feature_goal":
         return targets.FeatureGoalTarget(feature(spec.feature),
-                                         "highest" if spec.goal == "max" else "lowest")
+                                         spec.goal)
     if kind == "lobe":
         return targets.LobeTarget(spec.lobe, lobe_feature=feature(spec.feature))
     if kind == "hopping":
         sequence = list(spec.clusters) or [lobe_center(clusters, side, feature(spec.feature))
                                            for side in spec.between]
-        return targets.HoppingTarget(sequence, reach_distance=spec.tolerance,
-                                     cycle=spec.repeat)
+        return targets.HoppingTarget(sequence, reach_distance=spec.reach_distance,
+                                     cycle=spec.cycle)
     if kind == "flipper":
         inner = build_target(spec.then, clusters, features)
         if clusters is not None:
@@ -135,15 +133,6 @@ def build_target(spec: Any, clusters: Any, features: Sequence[str]) -> Any:
                                   "feature_goal or lobe)")
         return targets.FlipperTarget(int(cluster), spec.flipper)
     raise ControllerError(f"unknown target kind {kind!r}")
-
-
-def lobe_center(clusters: Any, side: str, feature: int) -> int:
-    """The cluster of the left/right lobe (community) nearest to the lobe's mean."""
-    from crm_cosim.control.targets import lobe_centre
-
-    if clusters is None:
-        raise ControllerError("lobe targets need the model's cluster communities")
-    return lobe_centre(clusters, side, feature)
 
 
 class TargetError(ControllerError):

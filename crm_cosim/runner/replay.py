@@ -3,6 +3,7 @@ refit and exports of ``crm-cosim replay``."""
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -19,7 +20,7 @@ from crm_cosim.runner.fitting import cluster_analysis, evaluate_model, fit_model
 from crm_cosim.runner.model_log import load_saved_model
 from crm_cosim.runner.plots import output_directory
 from crm_cosim.runner.summary import summarize
-from crm_cosim.scenario import Scenario
+from crm_cosim.scenario import Scenario, renamed
 
 #: Fitted attributes compared by ``--refit`` (all that define the model's predictions).
 MODEL_ARRAYS = ("centroids_", "centroids_normalized_", "x_min_", "x_range_", "u_min_",
@@ -69,8 +70,8 @@ def load_replay(path: str | Path) -> Replay:
                        "(/run/config), so there is nothing to replay")
     if not scenario_data:
         raise LogError(f"{path}: no /run/config scenario in the log (not a crm-cosim run?)")
-    try:
-        scenario = Scenario.model_validate(scenario_data)
+    try:  # a log from before a key was renamed is read with the new names
+        scenario = Scenario.model_validate(renamed.migrate(copy.deepcopy(scenario_data)))
     except ValidationError as error:
         raise LogError(f"{path}: the logged scenario does not validate: "
                        f"{error.errors()[0]['msg']}") from None

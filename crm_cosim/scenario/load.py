@@ -15,6 +15,7 @@ from pydantic import (
 )
 
 from crm_cosim.errors import ScenarioError
+from crm_cosim.scenario import renamed
 from crm_cosim.scenario.checks import check_consistency, check_plant_variables
 from crm_cosim.scenario.schema import Scenario
 
@@ -247,6 +248,9 @@ def load_scenario(path: str | Path, overrides: Sequence[str] = (),
     if "source" in data:
         raise ScenarioError(f"{file}: unknown key 'source'")
     data["source"] = file
+    old_name = renamed.renamed(data)
+    if old_name is not None:
+        raise ScenarioError(f"{file}: {old_name[0]}: {old_name[1]}")
     try:
         scenario = Scenario.model_validate(data)
     except ValidationError as error:

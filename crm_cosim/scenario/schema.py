@@ -219,12 +219,12 @@ class ModelSpec(_Spec):
     n_clusters: PositiveInt | Literal["auto"] = 10
     k_range: tuple[PositiveInt, PositiveInt] = (2, 20)
     k_selection: bool = True
-    order: PositiveInt = 2
+    poly_order: PositiveInt = 2
     n_init: PositiveInt = 10
-    coefficients: Literal["pinv", "inverse_distance", "knn", "sparse"] = "pinv"
-    regression: Literal["lstsq", "stlsq", "lasso"] = "lstsq"
+    decomposition: Literal["pinv", "idw", "knn", "lasso"] = "pinv"
+    optimizer: Literal["lstsq", "stlsq", "lasso"] = "lstsq"
     threshold: Annotated[float, Field(ge=0.0)] = 0.0
-    qr_tolerance: PositiveFloat = 1e-10
+    qr_tol: PositiveFloat = 1e-10
     derivative: Literal["central4", "central2", "given"] = "central4"
     rank: PositiveInt | None = None
     valid_time_tolerance: PositiveFloat = 0.2
@@ -266,7 +266,7 @@ class FeatureGoalTarget(_Spec):
 
     kind: Literal["feature_goal"]
     feature: str
-    goal: Literal["max", "min"]
+    goal: Literal["highest", "lowest"]
 
 
 class LobeTarget(_Spec):
@@ -283,15 +283,16 @@ class HoppingTarget(_Spec):
 
     ``clusters`` lists cluster indices; or ``between = ["left", "right"]`` alternates
     between the two lobes' central clusters.  A cluster is reached when the state is
-    assigned to it (or within ``tolerance`` of its centroid when given).
+    assigned to it (or within ``reach_distance`` of its centroid when given); with
+    ``cycle`` the tour starts again after its last cluster.
     """
 
     kind: Literal["hopping"]
     clusters: list[Annotated[int, Field(ge=0)]] = []
     between: list[Literal["left", "right"]] = []
     feature: str = "x"
-    tolerance: PositiveFloat | None = None
-    repeat: bool = True
+    reach_distance: PositiveFloat | None = None
+    cycle: bool = True
 
     @model_validator(mode="after")
     def _one_schedule(self) -> HoppingTarget:

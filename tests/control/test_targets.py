@@ -170,11 +170,11 @@ def test_cluster_map_from_a_model_without_clusters():
 
 
 def test_lobe_centre_is_the_lobe_cluster_nearest_to_its_mean():
-    from crm_cosim.control.targets import lobe_centre, lobe_members
+    from crm_cosim.control.targets import lobe_center, lobe_members
 
     assert lobe_members(clusters(), "right") == [3, 4, 5]
     members = lobe_members(clusters(), "right")
     points = CENTROIDS[members]
     expected = members[int(np.argmin(np.linalg.norm(points - points.mean(axis=0), axis=1)))]
-    assert lobe_centre(clusters(), "right") == expected
-    assert lobe_centre(clusters(), "left") in (0, 1)
+    assert lobe_center(clusters(), "right") == expected
+    assert lobe_center(clusters(), "left") in (0, 1)

@@ -59,7 +59,7 @@ fit = ["observe"]
 test = ["test"]
 n_clusters = 4
 n_init = 2
-order = 3
+poly_order = 3
 '''
 
 

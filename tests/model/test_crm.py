@@ -155,11 +155,11 @@ def test_autonomous_model_without_inputs():
     np.testing.assert_allclose(model.predict(X[0], None, t), X, atol=1e-3)
 
 
-def test_sparsity_prunes_coefficients(short_lorenz):
+def test_threshold_prunes_coefficients(short_lorenz):
     X, U, t = short_lorenz
     dense = ClusterRegressionModel(n_init=1, n_clusters=4).fit(X, U, t)
-    sparse = ClusterRegressionModel(n_init=1, n_clusters=4, sparsity=0.5).fit(X, U, t)
-    lasso = ClusterRegressionModel(n_init=1, n_clusters=4, sparsity=1e-3,
+    sparse = ClusterRegressionModel(n_init=1, n_clusters=4, threshold=0.5).fit(X, U, t)
+    lasso = ClusterRegressionModel(n_init=1, n_clusters=4, threshold=1e-3,
                                    optimizer="lasso").fit(X, U, t)
     assert np.count_nonzero(sparse.coefficients_) < np.count_nonzero(dense.coefficients_)
     assert np.count_nonzero(lasso.coefficients_) < dense.coefficients_.size

@@ -26,6 +26,16 @@ def test_save_load_predicts_bit_identically(crm, lorenz, tmp_path):
     ClusterRegressionModel.load(tmp_path / "lorenz")
 
 
+def test_a_model_file_from_before_the_threshold_rename_loads(crm, tmp_path):
+    """``sparsity`` was renamed ``threshold`` (one name per concept): old files load."""
+    json_path = crm.save(tmp_path / "old")
+    meta = json.loads(json_path.read_text())
+    meta["params"]["sparsity"] = meta["params"].pop("threshold")
+    json_path.write_text(json.dumps(meta))
+    loaded = ClusterRegressionModel.load(json_path)
+    assert loaded.get_params() == crm.get_params() and loaded.threshold == crm.threshold
+
+
 @pytest.fixture
 def saved(crm, tmp_path):
     return crm.save(tmp_path / "m")
@@ -153,7 +163,7 @@ def test_too_many_clusters():
     ({"poly_order": 1.5}, "poly_order must be an integer >= 1"),
     ({"decomposition": "svd"}, "decomposition must be one of pinv, idw, knn, lasso"),
     ({"optimizer": "adam"}, "optimizer must be one of"),
-    ({"sparsity": -1.0}, "sparsity must be a finite number >= 0"),
+    ({"threshold": -1.0}, "threshold must be a finite number >= 0"),
     ({"qr_tol": 0.0}, r"qr_tol must be in \(0, 1\)"),
 ])
 def test_bad_hyper_parameters(params, message):

@@ -21,7 +21,7 @@ def test_plate_scenarios_validate(name):
 
     scenario = load_scenario(SCENARIOS / f"{name}.toml")
     assert scenario.model.features == ["C_L", "C_L_dot", "C_D"]
-    assert scenario.model.n_clusters == 10 and scenario.model.order == 1
+    assert scenario.model.n_clusters == 10 and scenario.model.poly_order == 1
     assert [p.name for p in scenario.phases] == ["train", "test", "baseline", "control"]
     control = scenario.phases[-1].duration
     assert control >= 3 / 0.245  # at least three shedding cycles

@@ -106,7 +106,7 @@ inputs = ["u"]
 fit = ["train"]
 test = ["test"]
 n_clusters = 4
-order = 3
+poly_order = 3
 k_selection = false
 
 [controller]

@@ -269,3 +269,42 @@ def test_error_inside_a_sum_signal_names_the_term() -> None:
     message = error_of(["phases[0].excitation={type='sum', terms=[{type='sine', "
                         "amplitude='a'}]}"])
     assert "phases[0].excitation.terms[0].amplitude: expected a number" in message
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("model.order=2", "model.order: renamed to 'poly_order'"),
+        ('model.coefficients="pinv"', "model.coefficients: renamed to 'decomposition'"),
+        ('model.regression="lstsq"', "model.regression: renamed to 'optimizer'"),
+        ("model.qr_tolerance=1e-10", "model.qr_tolerance: renamed to 'qr_tol'"),
+        ('model.decomposition="inverse_distance"',
+         "model.decomposition: 'inverse_distance' is now called 'idw'"),
+        ("controller.target={kind='feature_goal', feature='x', goal='max'}",
+         "controller.target.goal: 'max' is now called 'highest'"),
+        ("controller.target={kind='hopping', clusters=[1, 2], repeat=false}",
+         "controller.target.repeat: renamed to 'cycle'"),
+        ("controller.target={kind='flipper', flipper=1, then={kind='feature_goal', "
+         "feature='x', goal='min'}}", "controller.target.then.goal: 'min' is now called 'lowest'"),
+    ],
+)
+def test_an_old_key_names_its_new_name(override: str, message: str) -> None:
+    assert message in error_of([override])
+
+
+def test_a_log_with_the_old_names_is_read_with_the_new_ones() -> None:
+    from crm_cosim.scenario.renamed import migrate
+
+    old = {"model": {"order": 3, "coefficients": "sparse", "regression": "stlsq",
+                     "qr_tolerance": 1e-9},
+           "controller": {"target": {"kind": "flipper", "flipper": 1, "then": {
+               "kind": "feature_goal", "feature": "x", "goal": "max"}}},
+           "controllers": {"b": {"target": {"kind": "hopping", "clusters": [1],
+                                            "tolerance": 0.1, "repeat": False}}}}
+    assert migrate(old) == {
+        "model": {"poly_order": 3, "decomposition": "lasso", "optimizer": "stlsq",
+                  "qr_tol": 1e-9},
+        "controller": {"target": {"kind": "flipper", "flipper": 1, "then": {
+            "kind": "feature_goal", "feature": "x", "goal": "highest"}}},
+        "controllers": {"b": {"target": {"kind": "hopping", "clusters": [1],
+                                         "reach_distance": 0.1, "cycle": False}}}}

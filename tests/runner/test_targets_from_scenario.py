@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from crm_cosim.control import targets
-from crm_cosim.runner.build import build_controller, lobe_center
+from crm_cosim.control.targets import lobe_center
+from crm_cosim.runner.build import build_controller
 from crm_cosim.runner.replay import load_replay
 from crm_cosim.scenario import load_scenario
 from tests.runner.conftest import FIXED_POINT, SHORT, ShortRun
@@ -33,9 +34,9 @@ def test_point_cluster_and_feature_goal_targets(fitted) -> None:
     assert isinstance(point, targets.PointTarget) and point.point.tolist() == [1.0, 2.0, 3.0]
     cluster = controller_for("{kind = 'cluster', cluster = 4}", fitted)
     assert type(cluster) is targets.ClusterTarget and cluster.cluster == 4
-    highest = controller_for("{kind = 'feature_goal', feature = 'z', goal = 'max'}", fitted)
+    highest = controller_for("{kind = 'feature_goal', feature = 'z', goal = 'highest'}", fitted)
     assert highest.cluster == int(np.argmax(model.centroids_[:, 2]))
-    lowest = controller_for("{kind = 'feature_goal', feature = 'x', goal = 'min'}", fitted)
+    lowest = controller_for("{kind = 'feature_goal', feature = 'x', goal = 'lowest'}", fitted)
     assert lowest.cluster == int(np.argmin(model.centroids_[:, 0]))
 
 
@@ -48,7 +49,7 @@ def test_lobe_hopping_and_flipper_targets(fitted) -> None:
     assert sorted(left.sequence + right.sequence) == list(range(6))  # two communities here
     x = model.centroids_[:, 0]  # left: the community with the lower mean x
     assert np.mean(x[left.sequence]) < np.mean(x[right.sequence])
-    hopping = controller_for("{kind = 'hopping', clusters = [1, 3], repeat = false}", fitted)
+    hopping = controller_for("{kind = 'hopping', clusters = [1, 3], cycle = false}", fitted)
     assert hopping.sequence == [1, 3] and not hopping.cycle
     between = controller_for("{kind = 'hopping', between = ['left', 'right']}", fitted)
     expected = [lobe_center(clusters, side, 0) for side in ("left", "right")]
@@ -58,7 +59,7 @@ def test_lobe_hopping_and_flipper_targets(fitted) -> None:
     assert isinstance(flipper, targets.FlipperTarget)
     assert (flipper.target_cluster, flipper.flipper_cluster) == (expected[1], 4)
     goal = controller_for("{kind = 'flipper', flipper = 4, then = {kind = 'feature_goal', "
-                          "feature = 'z', goal = 'max'}}", fitted)
+                          "feature = 'z', goal = 'highest'}}", fitted)
     assert goal.target_cluster == int(np.argmax(model.centroids_[:, 2]))
 
 
