@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from crm_cosim.builtin.plate import plate as plate_module
+from crm_cosim.builtin.plate import solver as plate_module
 from crm_cosim.builtin.plate.solver import PlateFlow
 
 BYTES_PER_UPDATE = 144.0  # D2Q9 double precision: 9 loads + 9 stores of 8 bytes

@@ -20,7 +20,6 @@ from crm_cosim.runner.replay import (
     export_images,
     format_analysis,
     load_replay,
-    plant_images,
     refit,
     replay_summary,
     training_data,
@@ -102,11 +101,8 @@ def replay_command(args: Any) -> int:
                 _, X, _ = training_data(replay, name)
                 k_curves[name] = k_selection_curve(
                     X, replay.scenario.all_models[name], replay.scenario.seeds.model)
-        written = plots_from_arrays(args.plots, replay.scenario,
-                                               replay.store_arrays, replay.names,
-                                               replay.phases, replay.models, replay.analysis,
-                                               replay.mpc, k_curves,
-                                               plant_images(replay))
+        written = plots_from_arrays(args.plots, replay.scenario, replay.data, replay.models,
+                                    replay.analysis, k_curves)
         print(f"plots: {len(written)} figures in {args.plots}")
     if args.export_csv:
         written = export_csv(replay.log, args.export_csv)

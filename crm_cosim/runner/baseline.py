@@ -10,7 +10,7 @@ import numpy as np
 
 from crm_cosim.cosim.protocols import Observer, RunContext
 from crm_cosim.runner.build import build_plants
-from crm_cosim.runner.data import TIME_EPS, phase_spec
+from crm_cosim.runner.data import TIME_EPS, PlantArrays, RunData, phase_spec
 from crm_cosim.runner.observers import SampleStore
 from crm_cosim.scenario import (
     Scenario,
@@ -34,12 +34,11 @@ class RecordedInputs:
     outputs: tuple[str, ...] = ()
     period = None
 
-    def __init__(self, store_arrays: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
-                 names: dict[str, tuple[tuple[str, ...], tuple[str, ...]]],
-                 zero_from: float) -> None:
-        self.inputs = tuple(f"{plant}.{u}" for plant, (ins, _) in names.items() for u in ins)
-        self._recorded = [(store_arrays[plant][0], store_arrays[plant][1])
-                          for plant, (ins, _) in names.items() if ins]
+    def __init__(self, data: RunData, zero_from: float) -> None:
+        self.inputs = tuple(f"{plant}.{u}" for plant, (ins, _) in data.names.items()
+                            for u in ins)
+        self._recorded = [(data.arrays[plant][0], data.arrays[plant][1])
+                          for plant, (ins, _) in data.names.items() if ins]
         self.zero_from = zero_from
         self._zero = np.zeros(len(self.inputs))
 
@@ -57,11 +56,8 @@ class RecordedInputs:
         return np.concatenate(parts)
 
 
-def unforced_baselines(scenario: Scenario, info: dict[str, dict[str, Any]],
-                       store_arrays: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
-                       names: dict[str, tuple[tuple[str, ...], tuple[str, ...]]],
-                       phases: list[tuple[str, float, float | None]]
-                       ) -> dict[tuple[float, float], dict[str, tuple[np.ndarray, ...]]]:
+def unforced_baselines(scenario: Scenario, info: dict[str, dict[str, Any]], data: RunData
+                       ) -> dict[tuple[float, float], dict[str, PlantArrays]]:
     """The unforced plant over every control window of the controllers that ask for it.
 
     Fresh plants are run from the start with the recorded inputs up to the window, then
@@ -75,15 +71,15 @@ def unforced_baselines(scenario: Scenario, info: dict[str, dict[str, Any]],
         return {}
     wanted = {name for name, spec in scenario.all_controllers.items()
               if spec.unforced_baseline}
-    windows = sorted({(start, end) for phase, start, end in phases
-                      if end is not None and wanted & set(phase_spec(scenario, phase).controllers)})
+    windows = sorted({(start, end) for phase, start, end in data.phases if end is not None
+                      and wanted & set(phase_spec(scenario, phase).controllers)})
     baselines = {}
     for start, end in windows:
         store = SampleStore()
         with Orchestrator(build_plants(scenario, info), scenario.step_size,
                           observers=[store]) as orchestrator:
             start_recording(orchestrator, [store])
-            controller = RecordedInputs(store_arrays, names, start)
+            controller = RecordedInputs(data, start)
             if start - orchestrator.time > TIME_EPS:
                 orchestrator.run_phase("replay", start - orchestrator.time, controller)
             orchestrator.run_phase("unforced", end - start, controller)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -20,6 +20,49 @@ from crm_cosim.scenario import (
 )
 
 TIME_EPS = 1e-9
+
+#: a plant's samples: times (T,), the inputs applied over the step ending at each time
+#: (T, m), the outputs (T, n)
+PlantArrays = tuple[np.ndarray, np.ndarray, np.ndarray]
+#: a plant's variable names: (inputs, outputs)
+PlantNames = tuple[tuple[str, ...], tuple[str, ...]]
+#: a phase as it ran: (name, start, end); end is None for a phase still open (a cut log)
+Phase = tuple[str, float, float | None]
+
+
+@dataclass
+class RunData:
+    """A run's signals: one container for the live run and a log read back (as do-mpc's
+    ``Data`` serves simulator, controller and plots), so summary and figures cannot tell
+    them apart.
+
+    Attributes:
+        arrays: per plant, its :data:`PlantArrays`.
+        names: per plant, its input and output names.
+        phases: the phases in the order they ran.
+        mpc: per controller, its ``/mpc`` records as columns.
+        images: per plant, its recorded images ``(t, bytes, format)``.
+    """
+
+    arrays: dict[str, PlantArrays]
+    names: dict[str, PlantNames]
+    phases: list[Phase]
+    mpc: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
+    images: dict[str, list[tuple[float, bytes, str]]] = field(default_factory=dict)
+
+    def columns(self, spec: ModelSpec) -> ModelColumns:
+        """Where a model's features and inputs are in the plants' arrays."""
+        return model_columns(spec, self.names)
+
+    def model_samples(self, columns: ModelColumns, windows: Sequence[tuple[float, float]]
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``t, X, U`` of a model over consecutive windows."""
+        return model_data(self.arrays[columns.plant], columns, windows)
+
+    def phase_windows(self, names: Sequence[str]) -> list[tuple[float, float]]:
+        """The windows of the finished phases among ``names``, in run order."""
+        return [(start, end) for phase, start, end in self.phases
+                if phase in names and end is not None]
 
 
 def samples(t: np.ndarray, U_applied: np.ndarray, Y: np.ndarray, start: float, end: float
@@ -92,13 +135,3 @@ def control_windows(scenario: Scenario, controller: str,
 
 def phase_spec(scenario: Scenario, name: str) -> PhaseSpec:
     return next(p for p in scenario.phases if p.name == name)
-
-
-def validation_windows(scenario: Scenario, spec: ModelSpec,
-                 phases: list[tuple[str, float, float | None]]) -> dict[str, tuple[float, float]]:
-    """Time window of each test phase of a model that has run."""
-    windows = {}
-    for name, start, end in phases:
-        if name in spec.test and end is not None:
-            windows[name] = (start, end)
-    return windows

@@ -16,7 +16,7 @@ from crm_cosim.errors import (
 from crm_cosim.model.base import is_cluster_model
 from crm_cosim.model.evaluation import prediction_metrics
 from crm_cosim.runner.build import build_model
-from crm_cosim.runner.data import ModelColumns, model_data
+from crm_cosim.runner.data import ModelColumns, RunData
 from crm_cosim.scenario import (
     ModelSpec,
 )
@@ -113,14 +113,14 @@ def crm_states(model: Any, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nd
     return model.state(X)
 
 
-def evaluate_model(spec: ModelSpec, model: Any, store_arrays: tuple[np.ndarray, np.ndarray,
-                                                                    np.ndarray],
-                   columns: ModelColumns, windows: dict[str, tuple[float, float]]
+def evaluate_model(spec: ModelSpec, model: Any, data: RunData, columns: ModelColumns
                    ) -> dict[str, Any]:
-    """Prediction error and valid prediction time on each test phase."""
+    """Prediction error and valid prediction time on each test phase that has run."""
     result = {}
-    for phase, window in windows.items():
-        t, X, U = model_data(store_arrays, columns, [window])
+    for phase, start, end in data.phases:
+        if phase not in spec.test or end is None:
+            continue
+        t, X, U = data.model_samples(columns, [(start, end)])
         if len(t) < 2:
             continue
         try:

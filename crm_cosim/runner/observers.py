@@ -14,7 +14,7 @@ import numpy as np
 
 from crm_cosim.cosim.protocols import Observer, RunContext, RunInfo
 from crm_cosim.recording import MCAPRecorder
-from crm_cosim.runner.data import TIME_EPS, ModelColumns
+from crm_cosim.runner.data import TIME_EPS, ModelColumns, RunData
 from crm_cosim.runner.fitting import crm_states
 
 
@@ -56,6 +56,12 @@ class SampleStore(Observer):
         self._u[plant][k] = inputs
         self._y[plant][k] = outputs
         self.count[plant] = k + 1
+
+    def data(self, mpc: dict[str, dict[str, np.ndarray]] | None = None,
+             images: dict[str, list[tuple[float, bytes, str]]] | None = None) -> RunData:
+        """Everything stored so far as a :class:`RunData` (views, not copies)."""
+        return RunData({p: self.arrays(p) for p in self.names}, dict(self.names),
+                       list(self.phases), dict(mpc or {}), dict(images or {}))
 
     def arrays(self, plant: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``t`` (T,), inputs applied over the step ending at t (T, m), outputs (T, n)."""

@@ -82,10 +82,10 @@ def window_statistics(t: np.ndarray, u: np.ndarray, X: np.ndarray, c_mu: np.ndar
 def plate_comparison(replay: Any, plant: str = "plate", model: str = "model",
                      baseline: str = "baseline", control: str = "control") -> dict[str, Any]:
     """Baseline and control statistics and the relative changes, from a loaded replay."""
-    if plant not in replay.store_arrays:
+    if plant not in replay.data.arrays:
         raise LogError(f"the log has no plant {plant!r}")
-    t, U, Y = replay.store_arrays[plant]
-    inputs, outputs = replay.names[plant]
+    t, U, Y = replay.data.arrays[plant]
+    inputs, outputs = replay.data.names[plant]
     try:
         X = np.column_stack([Y[:, outputs.index(n)] for n in ("C_L", "C_L_dot", "C_D")])
         u = U[:, inputs.index("u_jet")]
@@ -96,7 +96,7 @@ def plate_comparison(replay: Any, plant: str = "plate", model: str = "model",
     n_clusters = int(getattr(fitted, "n_clusters", 0) or 0)
     result: dict[str, Any] = {"scenario": replay.scenario.name}
     for name in (baseline, control):
-        mask = _window(t, replay.phases, name)
+        mask = _window(t, replay.data.phases, name)
         labels = np.asarray(fitted.assign(X[mask]), dtype=int) if fitted is not None else None
         result[name] = window_statistics(t[mask], u[mask], X[mask], c_mu[mask], labels,
                                          n_clusters)
@@ -155,11 +155,11 @@ def plot_comparison(replay: Any, result: dict[str, Any], path: str | Path,
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    t, U, Y = replay.store_arrays[plant]
-    inputs, outputs = replay.names[plant]
+    t, U, Y = replay.data.arrays[plant]
+    inputs, outputs = replay.data.names[plant]
     fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
     for name, style in (("baseline", "k-"), ("control", "C3-")):
-        mask = _window(t, replay.phases, name)
+        mask = _window(t, replay.data.phases, name)
         tw = t[mask] - t[mask][0]
         axes[0].plot(tw, Y[mask, outputs.index("C_L")], style, lw=1, label=name)
         axes[1].plot(tw, Y[mask, outputs.index("C_D")], style, lw=1)

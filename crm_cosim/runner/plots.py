@@ -13,7 +13,7 @@ from crm_cosim.errors import (
     UsageError,
 )
 from crm_cosim.model.base import is_cluster_model
-from crm_cosim.runner.data import TIME_EPS, ModelColumns, control_windows, model_columns, model_data
+from crm_cosim.runner.data import TIME_EPS, ModelColumns, RunData, control_windows
 from crm_cosim.runner.fitting import crm_states
 from crm_cosim.runner.summary import reference_trajectory
 from crm_cosim.scenario import (
@@ -21,54 +21,49 @@ from crm_cosim.scenario import (
 )
 
 
-def plots_from_arrays(directory: str | Path, scenario: Scenario,
-                      store_arrays: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
-                      names: dict[str, tuple[tuple[str, ...], tuple[str, ...]]],
-                      phases: list[tuple[str, float, float | None]], models: dict[str, Any],
-                      analysis: dict[str, dict[str, Any]],
-                      mpc: dict[str, dict[str, np.ndarray]],
-                      k_curves: dict[str, dict[str, list[float]]] | None = None,
-                      images: dict[str, list[tuple[float, bytes, str]]] | None = None
+def plots_from_arrays(directory: str | Path, scenario: Scenario, run: RunData,
+                      models: dict[str, Any], analysis: dict[str, dict[str, Any]],
+                      k_curves: dict[str, dict[str, list[float]]] | None = None
                       ) -> list[Path]:
-    """Figures from arrays (a live run or a log read back).
+    """Figures from a run's data (a live run or a log read back).
 
-    ``images`` holds the recorded images per plant (``(t, data, format)``): a model of
-    such a plant also gets a figure with, for every cluster, the image taken closest to
-    its centroid (the flow of each cluster state, paper Fig. 4D).
+    A model of a plant with recorded images (``run.images``) also gets a figure with, for
+    every cluster, the image taken closest to its centroid (the flow of each cluster
+    state, paper Fig. 4D).
     """
 
     data: dict[str, dict[str, Any]] = {}
     for name, model in models.items():
         spec = scenario.all_models[name]
-        columns = model_columns(spec, names)
-        arrays = store_arrays[columns.plant]
+        columns = run.columns(spec)
+        arrays = run.arrays[columns.plant]
         entry: dict[str, Any] = {"features": columns.feature_names}
         for part, wanted in (("train", spec.fit), ("test", spec.test)):
-            windows = [(s, e) for p, s, e in phases if p in wanted and e is not None]
+            windows = run.phase_windows(wanted)
             if not windows:
                 continue
-            t, X, U = model_data(arrays, columns, windows)
+            t, X, U = run.model_samples(columns, windows)
             entry[f"t_{part}"], entry[f"X_{part}"] = t, X
             try:
                 entry[f"P_{part}"] = model.predict(X[0], U, t)
             except (ModelError, ValueError):
                 pass
-        plant_images = (images or {}).get(columns.plant) or []
+        plant_images = run.images.get(columns.plant) or []
         if plant_images and is_cluster_model(model):
             entry["cluster_images"] = cluster_images(model, arrays, columns, plant_images)
         data[name] = entry
     controls = {}
     for name, spec in scenario.all_controllers.items():
-        windows = control_windows(scenario, name, phases)
+        windows = control_windows(scenario, name, run.phases)
         if not windows or spec.model not in models:
             continue
-        columns = model_columns(scenario.all_models[spec.model], names)
-        t, X, U = model_data(store_arrays[columns.plant], columns, windows)
+        columns = run.columns(scenario.all_models[spec.model])
+        t, X, U = run.model_samples(columns, windows)
         if not len(t):
             continue
         controls[name] = {"t": t, "X": X, "U": U, "features": columns.feature_names,
                           "inputs": columns.input_names,
-                          "reference": reference_trajectory(t, mpc.get(name, {}), X.shape[1])}
+                          "reference": reference_trajectory(t, run.mpc.get(name, {}), X.shape[1])}
     return write_plots(directory, models=models, data=data, analysis=analysis,
                        controls=controls, k_curves=k_curves, time_unit=scenario.time_unit)
 

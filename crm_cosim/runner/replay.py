@@ -15,7 +15,7 @@ from crm_cosim.errors import CrmCosimError, LogError, ModelError, UsageError
 from crm_cosim.model.base import is_cluster_model
 from crm_cosim.recording import RunLog, read_log
 from crm_cosim.runner.build import controller_topic
-from crm_cosim.runner.data import model_columns, model_data, validation_windows
+from crm_cosim.runner.data import RunData
 from crm_cosim.runner.fitting import cluster_analysis, evaluate_model, fit_model
 from crm_cosim.runner.model_log import load_saved_model
 from crm_cosim.runner.plots import output_directory
@@ -33,32 +33,27 @@ class Replay:
 
     log: RunLog
     scenario: Scenario
-    store_arrays: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]
-    names: dict[str, tuple[tuple[str, ...], tuple[str, ...]]]
-    phases: list[tuple[str, float, float | None]]
+    data: RunData
     models: dict[str, Any] = field(default_factory=dict)
     rebuilt_by: dict[str, str] = field(default_factory=dict)
-    mpc: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
     analysis: dict[str, dict[str, Any]] = field(default_factory=dict)
     tests: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
-def plant_arrays(log: RunLog) -> tuple[dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
-                                       dict[str, tuple[tuple[str, ...], tuple[str, ...]]]]:
-    """The plants' ``(t, inputs applied, outputs)`` as the live run's sample store."""
+def log_data(log: RunLog, scenario: Scenario) -> RunData:
+    """The log's signals as the live run had them: the plants' ``(t, inputs applied,
+    outputs)``, the phases, every controller's ``/mpc`` columns and each plant's images."""
     arrays = {name: (p.t, p.inputs, p.outputs) for name, p in log.plants.items()}
     names = {name: (p.input_names, p.output_names) for name, p in log.plants.items()}
-    return arrays, names
-
-
-def plant_images(replay: Replay) -> dict[str, list[tuple[float, bytes, str]]]:
-    """The logged images of each plant with ``images`` in the scenario."""
-    found = {}
-    for spec in replay.scenario.plants:
-        topic = spec.image_topic
-        if topic is not None and replay.log.images.get(topic):
-            found[spec.name] = replay.log.images[topic]
-    return found
+    phases = [(p.name, p.start, p.end) for p in log.phases]
+    mpc = {}
+    for name in scenario.all_controllers:
+        columns = log.record_columns(controller_topic(name))
+        if columns:
+            mpc[name] = columns
+    images = {spec.name: log.images[spec.image_topic] for spec in scenario.plants
+              if spec.image_topic is not None and log.images.get(spec.image_topic)}
+    return RunData(arrays, names, phases, mpc, images)
 
 
 def load_replay(path: str | Path) -> Replay:
@@ -75,9 +70,8 @@ def load_replay(path: str | Path) -> Replay:
     except ValidationError as error:
         raise LogError(f"{path}: the logged scenario does not validate: "
                        f"{error.errors()[0]['msg']}") from None
-    arrays, names = plant_arrays(log)
-    phases = [(p.name, p.start, p.end) for p in log.phases]
-    replay = Replay(log, scenario, arrays, names, phases)
+    data = log_data(log, scenario)
+    replay = Replay(log, scenario, data)
     for name, message in log.models.items():
         model_type = message.get("type", "crm")
         model = None
@@ -92,39 +86,33 @@ def load_replay(path: str | Path) -> Replay:
             replay.rebuilt_by[name] = "refit from the logged samples"
         if model is not None:
             replay.models[name] = model
-    for name in scenario.all_controllers:
-        columns = log.record_columns(controller_topic(name))
-        if columns:
-            replay.mpc[name] = columns
     for name, model in replay.models.items():
         spec = scenario.all_models[name]
-        columns = model_columns(spec, names)
+        columns = data.columns(spec)
         if is_cluster_model(model):
             t, X, _ = training_data(replay, name)
             if len(t) > 1:
                 replay.analysis[name] = cluster_analysis(
                     model, np.asarray(model.assign(X), dtype=int), float(t[1] - t[0]),
                     scenario.seeds.model)
-        windows = validation_windows(scenario, spec, phases)
-        replay.tests[name] = evaluate_model(spec, model, arrays[columns.plant],
-                                                       columns, windows)
+        replay.tests[name] = evaluate_model(spec, model, data, columns)
     return replay
 
 
 def training_data(replay: Replay, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The samples a model was fitted on, from the log."""
     spec = replay.scenario.all_models[name]
-    columns = model_columns(spec, replay.names)
-    windows = [(s, e) for p, s, e in replay.phases if p in spec.fit and e is not None]
+    columns = replay.data.columns(spec)
+    windows = replay.data.phase_windows(spec.fit)
     if not windows:
         raise ModelError(f"model {name!r}: its training phases are not complete in the log")
-    return model_data(replay.store_arrays[columns.plant], columns, windows)
+    return replay.data.model_samples(columns, windows)
 
 
 def refit(replay: Replay, name: str) -> Any:
     """Fit model ``name`` again from the logged training samples, with the logged seed."""
     spec = replay.scenario.all_models[name]
-    columns = model_columns(spec, replay.names)
+    columns = replay.data.columns(spec)
     t, X, U = training_data(replay, name)
     return fit_model(spec, replay.scenario.seeds.model, t, X, U,
                                 columns.feature_names, columns.input_names)
@@ -153,9 +141,8 @@ def compare_with_log(record: dict[str, Any], refitted: Any) -> tuple[bool, float
 
 def replay_summary(replay: Replay) -> dict[str, Any]:
     """The run's summary, recomputed from the log."""
-    summary = summarize(replay.scenario, replay.store_arrays, replay.names,
-                                   replay.phases, replay.models, replay.tests, replay.mpc,
-                                   replay.log.status)
+    summary = summarize(replay.scenario, replay.data, replay.models, replay.tests,
+                        replay.log.status)
     metrics = replay.log.metrics or {}
     # the unforced baseline is a second simulation of the live run, not in the log's streams
     for name, logged in (metrics.get("controllers") or {}).items():

@@ -42,10 +42,8 @@ from crm_cosim.runner.build import (
 )
 from crm_cosim.runner.data import (
     ModelColumns,
-    model_columns,
-    model_data,
+    RunData,
     resolve,
-    validation_windows,
 )
 from crm_cosim.runner.fitting import cluster_analysis, evaluate_model, fit_model, k_selection_curve
 from crm_cosim.runner.model_log import model_record
@@ -221,9 +219,7 @@ def _run_scenario(scenario: Scenario, log_path: str | Path | None, record: bool,
                     if phase.name in spec.test:
                         run.activity = f"while testing model {name!r} on phase {phase.name!r}"
                         run.tests.setdefault(name, {}).update(evaluate_model(
-                            spec, run.models[name], run.store.arrays(run.columns[name].plant),
-                            run.columns[name], validation_windows(scenario, spec,
-                                                            run.store.phases)))
+                            spec, run.models[name], run.store.data(), run.columns[name]))
     except RunInterrupted as stop:
         error, status = stop, "interrupted"
     except CrmCosimError as failure:
@@ -259,18 +255,16 @@ def _conclude(scenario: Scenario, info: dict[str, dict[str, Any]], run: _Run,
     ``log_finished()``), the figures; raises the run's error."""
     if orchestrator is not None and error is None:
         orchestrator.close(None)  # on_end for every observer; the log stays open for /metrics
-    store_arrays = {p: run.store.arrays(p) for p in run.store.names}
+    data = run_data(run)
     baselines = {}
     if error is None and run.controllers:
         try:
-            baselines = unforced_baselines(scenario, info, store_arrays, run.store.names,
-                                           run.store.phases)
+            baselines = unforced_baselines(scenario, info, data)
         except CrmCosimError as failure:  # the controlled run stands; say why it is missing
             if run.recorder is not None and not run.recorder.closed:
                 run.recorder.log_event(run.t, "warning", "unforced baseline failed: "
                                        f"{failure.one_line()}", source="experiment")
-    summary = summarize(scenario, store_arrays, run.store.names, run.store.phases,
-                        run.models, run.tests, mpc_columns(run), status, baselines)
+    summary = summarize(scenario, data, run.models, run.tests, status, baselines)
     summary["wall_time"] = time.perf_counter() - wall_start
     if error is not None:
         summary["error"] = error_line(error)
@@ -352,11 +346,10 @@ def _fit(run: _Run, name: str) -> None:
 def _fit_model(run: _Run, name: str) -> None:
     scenario = run.scenario
     spec = scenario.all_models[name]
-    columns = model_columns(spec, run.store.names)
-    windows = [(start, end) for phase, start, end in run.store.phases
-               if phase in spec.fit and end is not None]
-    arrays = run.store.arrays(columns.plant)
-    t, X, U = model_data(arrays, columns, windows)
+    data = run.store.data()
+    columns = data.columns(spec)
+    windows = data.phase_windows(spec.fit)
+    t, X, U = data.model_samples(columns, windows)
     if len(t) < 10:
         raise ModelError(f"model {name!r}: only {len(t)} samples in phases "
                          f"{', '.join(spec.fit)}")
@@ -416,8 +409,10 @@ def _finish(orchestrator: Any, run: _Run, error: BaseException | None, t: float)
 
 def write_run_plots(directory: str | Path, scenario: Scenario, run: _Run) -> list[Path]:
     """Figures of a live run."""
-    return plots_from_arrays(directory, scenario,
-                             {p: run.store.arrays(p) for p in run.store.names},
-                             run.store.names, run.store.phases, run.models, run.analysis,
-                             mpc_columns(run), run.k_curves,
-                             {r.plant: r.images for r in run.image_recorders})
+    return plots_from_arrays(directory, scenario, run_data(run), run.models, run.analysis,
+                             run.k_curves)
+
+
+def run_data(run: _Run) -> RunData:
+    """The live run's signals, ``/mpc`` records and images as one :class:`RunData`."""
+    return run.store.data(mpc_columns(run), {r.plant: r.images for r in run.image_recorders})

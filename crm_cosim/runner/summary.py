@@ -10,21 +10,17 @@ import numpy as np
 
 from crm_cosim.control import metrics as control_metrics
 from crm_cosim.model.base import is_cluster_model
-from crm_cosim.runner.data import control_windows, model_columns, model_data
+from crm_cosim.runner.data import PlantArrays, RunData, control_windows, model_data
 from crm_cosim.runner.fitting import model_summary
 from crm_cosim.scenario import (
     Scenario,
 )
 
 
-def summarize(scenario: Scenario, store_arrays: dict[str, tuple[np.ndarray, np.ndarray,
-                                                                 np.ndarray]],
-              names: dict[str, tuple[tuple[str, ...], tuple[str, ...]]],
-              phases: list[tuple[str, float, float | None]], models: dict[str, Any],
-              tests: dict[str, dict[str, Any]], mpc: dict[str, dict[str, np.ndarray]],
-              status: str,
-              unforced: dict[tuple[float, float], dict[str, tuple[np.ndarray, ...]]] | None
-              = None) -> dict[str, Any]:
+def summarize(scenario: Scenario, data: RunData, models: dict[str, Any],
+              tests: dict[str, dict[str, Any]], status: str,
+              unforced: dict[tuple[float, float], dict[str, PlantArrays]] | None = None
+              ) -> dict[str, Any]:
     """The run summary from arrays (the same for a live run and a replayed log).
 
     ``unforced`` holds the unforced baseline runs of :func:`unforced_baselines`; a
@@ -34,9 +30,10 @@ def summarize(scenario: Scenario, store_arrays: dict[str, tuple[np.ndarray, np.n
     """
     summary: dict[str, Any] = {"scenario": scenario.name, "status": status,
                                "time_unit": scenario.time_unit}
+    phases = data.phases
     ends = [end for _, _, end in phases if end is not None]
     if any(end is None for _, _, end in phases):  # a truncated log: the open phase's data
-        ends += [float(arrays[0][-1]) for arrays in store_arrays.values() if len(arrays[0])]
+        ends += [float(arrays[0][-1]) for arrays in data.arrays.values() if len(arrays[0])]
     starts = [start for _, start, _ in phases]
     summary["simulated_time"] = float(max(ends) - min(starts)) if ends else 0.0
     summary["models"] = {name: model_summary(scenario.all_models[name], model,
@@ -48,11 +45,11 @@ def summarize(scenario: Scenario, store_arrays: dict[str, tuple[np.ndarray, np.n
         windows = control_windows(scenario, name, phases)
         if not windows or spec.model not in models:
             continue
-        columns = model_columns(model_spec, names)
-        t, X, U = model_data(store_arrays[columns.plant], columns, windows)
+        columns = data.columns(model_spec)
+        t, X, U = data.model_samples(columns, windows)
         if not len(t):
             continue
-        records = mpc.get(name, {})
+        records = data.mpc.get(name, {})
         cluster_model = models[spec.model] if is_cluster_model(models[spec.model]) \
             else next((m for m in models.values() if is_cluster_model(m)), None)
         labels, K = None, None

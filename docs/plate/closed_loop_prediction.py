@@ -21,10 +21,10 @@ def closed_loop_nrmse(path: str, horizons: tuple[int, ...] = (10, 20)) -> dict[i
     """NRMSE (n_features,) of the H-sample-ahead prediction in the control phase, per H."""
     replay = load_replay(path)
     model = replay.models["model"]
-    plant = next(iter(replay.store_arrays))
-    t, U, Y = replay.store_arrays[plant]
+    plant = next(iter(replay.data.arrays))
+    t, U, Y = replay.data.arrays[plant]
     X, u, ts = Y[:-1, :3], U[1:, 0], t[:-1]  # x(t_k) with the input applied from t_k on
-    window = {name: (start, end) for name, start, end in replay.phases}
+    window = {name: (start, end) for name, start, end in replay.data.phases}
     b0, b1 = (np.searchsorted(ts, v - 1e-9) for v in window["baseline"])
     c0 = np.searchsorted(ts, window["control"][0] - 1e-9)
     scale = X[b0:b1].std(axis=0)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from crm_cosim.builtin.plate import plate as plate_module
+from crm_cosim.builtin.plate import solver as plate_module
 from crm_cosim.builtin.plate.analysis import shedding_statistics, upward_crossings
 from crm_cosim.builtin.plate.solver import (
     PlateConfig,

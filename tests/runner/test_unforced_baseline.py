@@ -30,11 +30,11 @@ def test_baseline_replays_the_history_then_applies_zero() -> None:
         for phase in scenario.phases:
             signal = build_signal(phase.excitation) if phase.excitation else Constant(7.0)
             orchestrator.run_phase(phase.name, phase.duration, SignalController("u", signal))
-    arrays = {p: store.arrays(p) for p in store.names}
-    baselines = unforced_baselines(scenario, info, arrays, store.names, store.phases)
+    data = store.data()
+    baselines = unforced_baselines(scenario, info, data)
     (start, end), = baselines
     assert (start, end) == (3.0, 3.5)
-    t, U, Y = arrays["lorenz"]
+    t, U, Y = data.arrays["lorenz"]
     tb, Ub, Yb = baselines[(start, end)]["lorenz"]
     np.testing.assert_array_equal(tb, t)
     before = t <= start + 1e-9
