@@ -1,12 +1,12 @@
 """The layers import downwards only, and no module imports itself back through others.
 
 Every ``import`` counts, also one inside a function (a lazy import is still an arrow).
-Layers, lowest first: ``errors``, ``interrupts``; ``model``; ``control`` (the science: it
-may use ``model``, and ``cosim.protocols``, the controller protocol it implements);
-``cosim`` (knows controllers only by protocol, never the model); ``recording`` (an
-observer: ``cosim.protocols``); ``builtin`` (the registry and the plate solver);
-``reference`` (the paper's Lorenz data); ``scenario`` (uses ``cosim.fmi`` and the registry
-only); ``runner``; ``commands``; ``cli``.
+Layers, lowest first: ``errors``, ``timegrid`` (the one step-grid rule, usable by all),
+``interrupts``; ``model``; ``control`` (the science: it may use ``model``, and
+``cosim.protocols``, the controller protocol it implements); ``cosim`` (knows controllers
+only by protocol, never the model); ``recording`` (an observer: ``cosim.protocols``);
+``builtin`` (the registry and the plate solver); ``reference`` (the paper's Lorenz data);
+``scenario`` (uses ``cosim.fmi`` and the registry only); ``runner``; ``commands``; ``cli``.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "crm_cosim"
 #: area -> the areas it may import (besides itself)
 ALLOWED = {
     "errors": set(),
+    "timegrid": set(),
     "interrupts": set(),
     "model": {"errors"},
     "control": {"errors", "model", "cosim.protocols"},  # a controller implements it
@@ -78,7 +79,7 @@ def graph() -> dict[str, set[str]]:
 
 def allowed(source: str, target: str) -> bool:
     a, b = area(source), area(target)
-    if a == b or target == "crm_cosim":
+    if a == b or target == "crm_cosim" or b == "timegrid":  # the step-grid rule: anyone
         return True
     rules = ALLOWED[a]
     return b in rules or any(target == rule or target.startswith(rule + ".")

@@ -46,6 +46,7 @@ import numpy as np
 
 from crm_cosim.errors import ControllerError
 from crm_cosim.model.dynamics import ControlModel, PolynomialDynamics
+from crm_cosim.timegrid import steps_in
 
 SolverName = Literal["sqp", "ipopt"]
 SQP_QP_SOLVERS = ("qrqp", "osqp", "qpoases", "daqp", "proxqp", "hpipm")
@@ -327,14 +328,13 @@ class ClusterMPC:
             raise ControllerError(f"ClusterMPC: max_time must be > 0, got {self.max_time!r}")
         dt = self.dynamics.dt
         if dt is not None:
-            ratio = self.Ts / dt
-            if not (dt > 0 and abs(ratio - round(ratio)) <= 1e-9 * max(1.0, ratio)
-                    and round(ratio) >= 1):
+            map_steps = steps_in(self.Ts, dt)
+            if map_steps is None:
                 raise ControllerError(
                     f"ClusterMPC: sample time Ts={self.Ts:g} is not an integer multiple of "
                     f"the discrete model's step dt={dt:g}"
                 )
-            self.map_steps = int(round(ratio))
+            self.map_steps = map_steps
         else:
             self.map_steps = 0
 

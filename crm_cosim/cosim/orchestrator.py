@@ -32,18 +32,16 @@ from crm_cosim.errors import (
     UsageError,
     error_line,
 )
-
-_GRID_TOLERANCE = 1e-9
+from crm_cosim.timegrid import steps_in
 
 
 def _steps_in(duration: float, step: float, what: str) -> int:
     """``duration / step`` as an integer, or a one-line error when it is not one."""
-    ratio = duration / step
-    n = round(ratio)
-    if n < 1 or abs(ratio - n) > _GRID_TOLERANCE * max(1.0, ratio):
+    n = steps_in(duration, step)
+    if n is None:
         raise UsageError(f"{what} ({duration:g}) is not a positive multiple of the "
                          f"communication step ({step:g})")
-    return int(n)
+    return n
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,7 @@ from typing import Any
 from crm_cosim.cosim import fmi
 from crm_cosim.errors import ScenarioError
 from crm_cosim.scenario.schema import PlantSpec, PointTarget, Scenario
+from crm_cosim.timegrid import steps_in
 
 
 # --- cross checks ---------------------------------------------------------------------------
@@ -19,8 +20,7 @@ def _fail(scenario: Scenario, key: str, message: str) -> ScenarioError:
 
 
 def _is_multiple(value: float, step: float) -> bool:
-    ratio = value / step
-    return abs(ratio - round(ratio)) <= 1e-9 * max(1.0, ratio) and round(ratio) >= 1
+    return steps_in(value, step) is not None
 
 
 #: fewest samples a model is fitted on (the derivative stencil and the regression need some)
