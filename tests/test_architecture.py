@@ -6,7 +6,8 @@ Layers, lowest first: ``errors``, ``timegrid`` (the one step-grid rule, usable b
 ``cosim.protocols``, the controller protocol it implements); ``cosim`` (knows controllers
 only by protocol, never the model); ``recording`` (an observer: ``cosim.protocols``);
 ``builtin`` (the registry and the plate solver); ``reference`` (the paper's Lorenz data);
-``scenario`` (uses ``cosim.fmi`` and the registry only); ``runner``; ``commands``; ``cli``.
+``scenario`` (uses ``cosim.fmi``, ``cosim.naming`` and the registry only); ``runner``;
+``commands``; ``cli``.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ ALLOWED = {
     "recording": {"errors", "cosim.protocols"},
     "builtin": {"errors", "cosim.fmi"},
     "reference": {"errors", "control"},
-    "scenario": {"errors", "cosim.fmi", "builtin"},
+    "scenario": {"errors", "cosim.fmi", "cosim.naming", "builtin"},
     "runner": {"errors", "interrupts", "model", "control", "cosim", "recording", "builtin",
                "reference", "scenario"},
     "commands": {"errors", "interrupts", "model", "cosim", "builtin", "scenario", "runner",

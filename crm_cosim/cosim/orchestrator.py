@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from crm_cosim.cosim.naming import resolve_variable
 from crm_cosim.cosim.plant import Plant
 from crm_cosim.cosim.protocols import Controller, Event, Level, Observer, RunInfo
 from crm_cosim.errors import (
@@ -135,24 +136,12 @@ class Orchestrator:
 
     def _resolve(self, name: str, what: str) -> tuple[Plant, int]:
         """``"plant.var"`` or a plain ``"var"`` that exactly one plant has → (plant, index)."""
-        def names_of(plant: Plant) -> tuple[str, ...]:
-            return plant.output_names if what == "output" else plant.input_names
-
-        plant_name, dot, var = name.partition(".")
-        if dot and plant_name in self._by_name:
-            plant = self._by_name[plant_name]
-            if var in names_of(plant):
-                return plant, names_of(plant).index(var)
-            raise UsageError(f"plant {plant_name!r} has no {what} named {var!r}; {what}s: "
-                             f"{', '.join(names_of(plant)) or '(none)'}")
-        owners = [p for p in self.plants if name in names_of(p)]
-        if len(owners) == 1:
-            return owners[0], names_of(owners[0]).index(name)
-        every = [f"{p.name}.{v}" for p in self.plants for v in names_of(p)]
-        if len(owners) > 1:
-            raise UsageError(f"{what} {name!r} is ambiguous; use one of: "
-                             + ", ".join(f"{p.name}.{name}" for p in owners))
-        raise UsageError(f"no {what} named {name!r}; {what}s: {', '.join(every) or '(none)'}")
+        names = {p.name: (p.input_names, p.output_names) for p in self.plants}
+        try:
+            plant, index = resolve_variable(name, names, 0 if what == "input" else 1)
+        except ValueError as error:
+            raise UsageError(str(error)) from None
+        return self._by_name[plant], index
 
     # ---- life cycle ----------------------------------------------------------------
 

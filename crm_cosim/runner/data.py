@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from crm_cosim.cosim.naming import resolve_variable
 from crm_cosim.errors import (
     ScenarioError,
 )
@@ -16,7 +17,6 @@ from crm_cosim.scenario import (
     ModelSpec,
     PhaseSpec,
     Scenario,
-    resolve_variable,
 )
 
 TIME_EPS = 1e-9

@@ -19,7 +19,6 @@ from crm_cosim.scenario.checks import (
     check_plant_variables,
     plant_variables,
     resolve_fmu_path,
-    resolve_variable,
 )
 from crm_cosim.scenario.load import (
     apply_override,
@@ -83,5 +82,4 @@ __all__ = [
     "parse_override",
     "plant_variables",
     "resolve_fmu_path",
-    "resolve_variable",
 ]

@@ -4,11 +4,11 @@ sizes) and against the FMUs a scenario names (files, binaries, variables), using
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from crm_cosim.cosim import fmi
+from crm_cosim.cosim.naming import resolve_variable
 from crm_cosim.errors import ScenarioError
 from crm_cosim.scenario.schema import PlantSpec, PointTarget, Scenario
 from crm_cosim.timegrid import steps_in
@@ -251,32 +251,6 @@ def plant_variables(scenario: Scenario) -> dict[str, dict[str, Any]]:
                               "model_variables": {v.name: v for v in
                                                   description.modelVariables}}
     return result
-
-
-def resolve_variable(name: str, io_names: Mapping[str, Sequence[Sequence[str]]], which: int
-                     ) -> tuple[str, int]:
-    """``"plant.var"``, or a plain ``"var"`` that exactly one plant has, → (plant, column)
-    among the inputs (``which = 0``) or outputs (1) of ``io_names[plant]``; a
-    ``ValueError`` says what is wrong."""
-    what = "input" if which == 0 else "output"
-    plant, dot, variable = name.partition(".")
-    if dot and plant in io_names:
-        names = list(io_names[plant][which])
-        if variable not in names:
-            raise ValueError(f"plant {plant!r} has no {what} {variable!r} "
-                             f"(has: {', '.join(names) or 'none'})")
-        return plant, names.index(variable)
-    owners = [p for p, names in io_names.items() if name in names[which]]
-    if not owners:
-        single = len(io_names) == 1
-        known = [v if single else f"{p}.{v}" for p, names in io_names.items()
-                 for v in names[which]]
-        raise ValueError(f"unknown {what} variable {name!r} ({what}s: "
-                         f"{', '.join(known) or 'none'})")
-    if len(owners) > 1:
-        raise ValueError(f"{what} {name!r} is ambiguous (plants {', '.join(owners)}): write "
-                         f"'plant.{name}'")
-    return owners[0], list(io_names[owners[0]][which]).index(name)
 
 
 def check_plant_variables(scenario: Scenario) -> dict[str, dict[str, Any]]:

@@ -125,10 +125,10 @@ def test_phases_continue_on_the_same_state_and_all_hooks_are_called(lorenz_fmi2,
 def test_controller_names_resolve_and_errors_list_what_exists(lorenz_fmi2):
     plant = FMUPlant(lorenz_fmi2, "lorenz")
     orchestrator = Orchestrator([plant], DT)
-    with pytest.raises(UsageError, match=r"no input named 'q'; inputs: lorenz.u"):
+    with pytest.raises(UsageError, match=r"unknown input variable 'q' \(inputs: u\)"):
         orchestrator.run_phase("p", 0.01, SignalController("q", Constant(1.0)))
-    with pytest.raises(UsageError, match=r"plant 'lorenz' has no output named 'w'; "
-                                         r"outputs: x, y, z"):
+    with pytest.raises(UsageError, match=r"plant 'lorenz' has no output 'w' "
+                                         r"\(has: x, y, z\)"):
         Orchestrator([FMUPlant(lorenz_fmi2, "lorenz")], DT, connections={"lorenz.w": "u"})
     orchestrator.close()
 
