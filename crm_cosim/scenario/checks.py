@@ -35,12 +35,13 @@ def check_consistency(scenario: Scenario) -> None:
     model_keys = {"model": "model", **{n: f"models.{n}" for n in scenario.models}}
     controller_keys = {"controller": "controller",
                        **{n: f"controllers.{n}" for n in scenario.controllers}}
-    for index, phase in enumerate(scenario.phases):
-        if phase.duration >= scenario.step_size and not _is_multiple(phase.duration,
-                                                                     scenario.step_size):
+    for index, phase in enumerate(scenario.phases):  # the orchestrator's rule, told early
+        if not _is_multiple(phase.duration, scenario.step_size):
+            expected = (f"at least one step ({scenario.step_size:g} s)"
+                        if phase.duration < scenario.step_size else
+                        f"a multiple of step_size = {scenario.step_size:g}")
             raise _fail(scenario, f"phases[{index}].duration",
-                        f"expected a multiple of step_size = {scenario.step_size:g}, got "
-                        f"{phase.duration:g}")
+                        f"expected {expected}, got {phase.duration:g}")
     steps = {p.name: round(p.duration / scenario.step_size) for p in scenario.phases}
     for name, spec in models.items():
         key = model_keys[name]
@@ -134,10 +135,6 @@ def check_consistency(scenario: Scenario) -> None:
             raise _fail(scenario, f"phases[{index}].controller",
                         "controllers running in one phase need the same period, got "
                         + ", ".join(f"{p:g}" for p in sorted(periods)))
-        if phase.duration < scenario.step_size:
-            raise _fail(scenario, f"phases[{index}].duration",
-                        f"expected at least one step ({scenario.step_size:g} s), got "
-                        f"{phase.duration:g}")
 
 
 def _short(name: str) -> str:

@@ -308,3 +308,11 @@ def test_a_log_with_the_old_names_is_read_with_the_new_ones() -> None:
             "kind": "feature_goal", "feature": "x", "goal": "highest"}}},
         "controllers": {"b": {"target": {"kind": "hopping", "clusters": [1],
                                          "reach_distance": 0.1, "cycle": False}}}}
+
+
+@pytest.mark.parametrize(("duration", "expected"), [
+    ("0.0005", "phases[0].duration: expected at least one step (0.001 s), got 0.0005"),
+    ("2.0005", "phases[0].duration: expected a multiple of step_size = 0.001, got 2.0005"),
+])
+def test_phase_durations_follow_the_step_grid(duration: str, expected: str) -> None:
+    assert error_of([f"phases[0].duration={duration}"]).endswith(expected)
