@@ -137,14 +137,17 @@ MPC_OPTIONS = ("n_p", "n_c", "Ts", "Q", "R_u", "R_du", "u_min", "u_max", "rk4_su
 def controller_from_config(model: ControlModel, target: dict[str, Any],
                            mpc: dict[str, Any] | None = None, *, analysis: Any = None,
                            outputs: Sequence[str] = ("x", "y", "z"),
-                           inputs: Sequence[str] = ("u",)) -> MPCController:
-    """Build an :class:`MPCController` from plain scenario tables.
+                           inputs: Sequence[str] = ("u",), clusters: Any = None,
+                           topic: str = "/mpc") -> MPCController:
+    """Build an :class:`MPCController` from plain tables: the one controller factory (the
+    scenario runner translates its tables into these and calls it).
 
     ``target`` is ``{"kind": "point"|"cluster"|"feature_goal"|"hopping"|"lobe"|"flipper",
     ...constructor arguments}``; ``mpc`` holds :class:`ClusterMPC` arguments
-    (:data:`MPC_OPTIONS`).  Unknown keys raise :class:`ControllerError` naming them.
+    (:data:`MPC_OPTIONS`).  Unknown keys raise :class:`ControllerError` naming them; a
+    target the model cannot serve raises :class:`~crm_cosim.control.targets.TargetError`.
     """
-    from crm_cosim.control.targets import make_target
+    from crm_cosim.control.targets import TargetError, make_target
 
     mpc = dict(mpc or {})
     unknown = sorted(set(mpc) - set(MPC_OPTIONS))
@@ -156,5 +159,12 @@ def controller_from_config(model: ControlModel, target: dict[str, Any],
         raise ControllerError("the target needs a 'kind' (point, cluster, feature_goal, "
                               "hopping, lobe, flipper)")
     kind = spec.pop("kind")
-    return MPCController(model, make_target(kind, **spec), analysis=analysis,
-                         outputs=outputs, inputs=inputs, **mpc)
+    if clusters is None and is_cluster_model(model):
+        clusters = ClusterMap.from_model(model, analysis)
+    try:
+        built = make_target(kind, **spec)
+        built.bind(clusters)  # checked here, so that its errors are the target's
+    except ControllerError as error:
+        raise TargetError(error.one_line()) from None
+    return MPCController(model, built, analysis=analysis, outputs=outputs, inputs=inputs,
+                         clusters=clusters, topic=topic, **mpc)

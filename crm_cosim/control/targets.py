@@ -488,6 +488,10 @@ TARGET_KINDS: dict[str, type[Target]] = {
 }
 
 
+class TargetError(ControllerError):
+    """A target that the model cannot serve (a missing cluster, a bad target table)."""
+
+
 def make_target(kind: str, **options: Any) -> Target:
     """Build a target from a scenario table, e.g. ``make_target("point", point=[…])``."""
     if kind not in TARGET_KINDS:

@@ -9,7 +9,8 @@ from typing import Any
 import numpy as np
 
 from crm_cosim.control import excitation
-from crm_cosim.control.targets import lobe_center
+from crm_cosim.control.controller import controller_from_config
+from crm_cosim.control.targets import ClusterMap, TargetError, lobe_center, make_target
 from crm_cosim.cosim.protocols import RunContext
 from crm_cosim.errors import (
     ControllerError,
@@ -97,74 +98,64 @@ def model_class(model_type: str) -> Any:
 
 
 # ------------------------------------------------------------------------- controllers
-def build_target(spec: Any, clusters: Any, features: Sequence[str]) -> Any:
-    """A control target from its scenario table (cluster targets bound later)."""
-    from crm_cosim.control import targets
-
-    kind = spec.kind
+def target_options(spec: Any, clusters: Any, features: Sequence[str]) -> dict[str, Any]:
+    """A scenario target table as the control layer's target table (``kind`` and
+    constructor arguments): feature names become columns, lobes their central clusters."""
     short = [f.split(".", 1)[-1] for f in features]
 
     def feature(name: str) -> int:
         return short.index(name.split(".", 1)[-1])
 
+    kind = spec.kind
     if kind == "point":
-        return targets.PointTarget(spec.point)
+        return {"kind": kind, "point": list(spec.point)}
     if kind == "cluster":
-        return targets.ClusterTarget(spec.cluster)
+        return {"kind": kind, "cluster": spec.cluster}
     if kind == "feature_goal":
-        return targets.FeatureGoalTarget(feature(spec.feature),
-                                         spec.goal)
+        return {"kind": kind, "feature": feature(spec.feature), "goal": spec.goal}
     if kind == "lobe":
-        return targets.LobeTarget(spec.lobe, lobe_feature=feature(spec.feature))
+        return {"kind": kind, "lobe": spec.lobe, "lobe_feature": feature(spec.feature)}
     if kind == "hopping":
         sequence = list(spec.clusters) or [lobe_center(clusters, side, feature(spec.feature))
                                            for side in spec.between]
-        return targets.HoppingTarget(sequence, reach_distance=spec.reach_distance,
-                                     cycle=spec.cycle)
+        return {"kind": kind, "clusters": sequence, "reach_distance": spec.reach_distance,
+                "cycle": spec.cycle}
     if kind == "flipper":
-        inner = build_target(spec.then, clusters, features)
-        if clusters is not None:
+        then = spec.then
+        if then.kind == "lobe":
+            cluster = lobe_center(clusters, then.lobe, feature(then.feature))
+        else:
+            inner = make_target(**target_options(then, clusters, features))
             inner.bind(clusters)
-        cluster = getattr(inner, "cluster", None)
-        if kind == "flipper" and spec.then.kind == "lobe":
-            cluster = lobe_center(clusters, spec.then.lobe, feature(spec.then.feature))
+            cluster = getattr(inner, "cluster", None)
         if cluster is None:
             raise ControllerError("flipper target: 'then' must name a cluster (cluster, "
                                   "feature_goal or lobe)")
-        return targets.FlipperTarget(int(cluster), spec.flipper)
+        return {"kind": kind, "target_cluster": int(cluster), "flipper_cluster": spec.flipper}
     raise ControllerError(f"unknown target kind {kind!r}")
-
-
-class TargetError(ControllerError):
-    """A controller's target that the fitted model cannot serve (e.g. a missing cluster)."""
 
 
 def build_controller(name: str, spec: ControllerSpec, model: Any, model_spec: ModelSpec,
                      analysis: dict[str, Any] | None) -> Any:
-    """The MPC controller of a scenario's ``[controller]`` table; a target the model cannot
-    serve raises :class:`TargetError`, other MPC settings :class:`ControllerError`."""
-    from crm_cosim.control.controller import MPCController
-    from crm_cosim.control.targets import ClusterMap
-
-    clusters = None
-    if is_cluster_model(model):
-        clusters = ClusterMap.from_model(model, analysis,
-                                         [f.split(".", 1)[-1] for f in model_spec.features])
+    """The MPC controller of a scenario's ``[controller]`` table, through the control
+    layer's one factory; a target the model cannot serve raises :class:`TargetError`,
+    other MPC settings :class:`ControllerError`."""
+    features = [f.split(".", 1)[-1] for f in model_spec.features]
+    clusters = ClusterMap.from_model(model, analysis, features) \
+        if is_cluster_model(model) else None
     try:
-        target = build_target(spec.target, clusters, model_spec.features)
-        target.bind(clusters)  # checked here, so that its errors name the target
+        target = target_options(spec.target, clusters, model_spec.features)
     except ControllerError as error:
         raise TargetError(error.one_line()) from None
-    topic = controller_topic(name)
-    return MPCController(model, target, outputs=model_spec.features, inputs=model_spec.inputs,
-                         clusters=clusters, analysis=analysis, topic=topic, n_p=spec.n_p,
-                         n_c=spec.n_c, Ts=spec.period, Q=spec.Q, R_u=spec.R_u, R_du=spec.R_du,
-                         u_min=spec.u_min, u_max=spec.u_max, solver=spec.solver,
-                         max_iter=spec.max_iter, max_time=spec.max_time,
-                         rk4_substeps=spec.rk4_substeps, solver_options=spec.solver_options)
+    mpc = {"n_p": spec.n_p, "n_c": spec.n_c, "Ts": spec.period, "Q": spec.Q, "R_u": spec.R_u,
+           "R_du": spec.R_du, "u_min": spec.u_min, "u_max": spec.u_max,
+           "solver": spec.solver, "max_iter": spec.max_iter, "max_time": spec.max_time,
+           "rk4_substeps": spec.rk4_substeps, "solver_options": spec.solver_options}
+    return controller_from_config(model, target, mpc, analysis=analysis,
+                                  outputs=model_spec.features, inputs=model_spec.inputs,
+                                  clusters=clusters, topic=controller_topic(name))
 
 
-# ------------------------------------------------------------------------- plants
 def build_plants(scenario: Scenario, info: dict[str, dict[str, Any]],
                  image_dirs: dict[str, Path] | None = None) -> list[Any]:
     """One plant per ``[[plants]]`` table: an FMU, or a recorded log replayed open loop.

@@ -64,8 +64,8 @@ def test_lobe_hopping_and_flipper_targets(fitted) -> None:
 
 
 def test_solver_options_reach_the_mpc_and_a_bad_one_names_the_controller(fitted) -> None:
+    from crm_cosim.control.targets import TargetError
     from crm_cosim.errors import ControllerError
-    from crm_cosim.runner.build import TargetError
 
     model, analysis = fitted
     scenario = load_scenario(FIXED_POINT, overrides=[
