@@ -19,6 +19,7 @@ import numpy as np
 
 from crm_cosim import __version__
 from crm_cosim.control import excitation
+from crm_cosim.control.targets import TargetError
 from crm_cosim.cosim.protocols import Observer
 from crm_cosim.errors import (
     ControllerError,
@@ -35,7 +36,6 @@ from crm_cosim.recording.images import ImageDirectoryRecorder
 from crm_cosim.runner.baseline import start_recording, unforced_baselines
 from crm_cosim.runner.build import (
     ControllerGroup,
-    TargetError,
     build_controller,
     build_plants,
     build_signal,
