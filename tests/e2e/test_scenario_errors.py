@@ -57,7 +57,8 @@ CASES = {
                                           "cluster model"]),
     "unknown plant variable": (['model.features=["x", "y", "w"]',
                                 "controller.target.point=[1, 2, 3]"],
-                               ["model.features: unknown output variable 'w'"]),
+                               ["model.features: unknown output variable 'w' "
+                                "(outputs: x, y, z)"]),
     "unknown FMU output": (['plants.lorenz.outputs=["x", "q"]'],
                            ["plants[0].outputs: unknown output variable 'q' of lorenz"]),
     "unknown parameter": (["plants.lorenz.parameters.gamma=1"],
