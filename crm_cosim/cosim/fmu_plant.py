@@ -360,20 +360,15 @@ class FMUPlant(Plant):
     def _read_outputs(self, t: float) -> None:
         if not self._n_out:
             return
-        if self._fmi3:
-            status = self._raw_get(self._component, self._out_vr, self._n_out, self._out_c,
-                                   self._n_out)
-        else:
-            status = self._raw_get(self._component, self._out_vr, self._n_out, self._out_c)
+        # fmi3GetFloat64 takes the number of values twice (variables, values); fmi2GetReal once
+        tail = (self._n_out,) if self._fmi3 else ()
+        status = self._raw_get(self._component, self._out_vr, self._n_out, self._out_c, *tail)
         if status > 1:
             raise self._fail("fmi3GetFloat64" if self._fmi3 else "fmi2GetReal", status, t)
 
     def _write_inputs(self, t: float) -> None:
-        if self._fmi3:
-            status = self._raw_set(self._component, self._in_vr, self._n_in, self._in_c,
-                                   self._n_in)
-        else:
-            status = self._raw_set(self._component, self._in_vr, self._n_in, self._in_c)
+        tail = (self._n_in,) if self._fmi3 else ()
+        status = self._raw_set(self._component, self._in_vr, self._n_in, self._in_c, *tail)
         if status > 1:
             raise self._fail("fmi3SetFloat64" if self._fmi3 else "fmi2SetReal", status, t)
 
