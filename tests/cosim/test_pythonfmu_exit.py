@@ -1,5 +1,5 @@
 """PythonFMU's exported library writes into freed memory at process exit unless its runtime
-is released first (the intermittent "corrupted double-linked list" abort, docs/plate.md).
+is released first (the intermittent "corrupted double-linked list" abort, docs/manual/plate.md).
 
 The write is checked where it happens, with valgrind memcheck, in fresh processes.  Only
 the first PythonFMU library a process loads is affected: it stays loaded (it owns the

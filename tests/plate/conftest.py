@@ -16,7 +16,7 @@ SPINUP = 80.0  # the FMU's default, so the FMU reuses the same cached checkpoint
 def _release_pythonfmu_at_session_end():
     """Tests that drive the plate FMU through FMPy directly leave PythonFMU's library
     loaded with its runtime unreleased; release it so pytest's own exit cannot corrupt
-    the heap (docs/plate.md, "Known problem: intermittent abort at exit")."""
+    the heap (docs/manual/plate.md, "Known problem: intermittent abort at exit")."""
     yield
     from crm_cosim.cosim.pythonfmu import release_loaded_pythonfmu_runtimes
 

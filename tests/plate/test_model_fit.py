@@ -3,7 +3,7 @@
 These guard the training signal (``TRAINING_SIGNAL``, the plate scenarios' train phase). With
 the former one (harmonics up to 1 U/c, four times the shedding frequency) the fit was a growing
 oscillation at 1.5x the shedding frequency whose response to blowing had the wrong sign over
-the MPC horizon; see docs/plate.md, "Why the model predicted poorly".
+the MPC horizon; see docs/manual/plate.md, "Why the model predicted poorly".
 """
 
 from __future__ import annotations
@@ -61,7 +61,7 @@ def test_model_oscillates_near_the_shedding_frequency(log):
     model = fit(log)
     eigenvalues = np.linalg.eigvals(linear_matrix(model, log.X.mean(axis=0)))
     oscillating = eigenvalues[np.argmax(np.abs(eigenvalues.imag))]
-    shedding = 2 * np.pi * 0.232  # unforced St at 16 cells per chord (docs/plate.md)
+    shedding = 2 * np.pi * 0.232  # unforced St at 16 cells per chord (docs/manual/plate.md)
     assert abs(abs(oscillating.imag) - shedding) < 0.2 * shedding
     assert oscillating.real < 0.05  # at most slowly growing (e-folds in > 20 c/U)
 

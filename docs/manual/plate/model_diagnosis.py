@@ -1,4 +1,4 @@
-"""Why the plate CRM predicted poorly, measured (`python docs/plate/model_diagnosis.py`).
+"""Why the plate CRM predicted poorly, measured (`python docs/manual/plate/model_diagnosis.py`).
 
 Runs the plate solver (16 cells per chord, cumulant, the cached 80 c/U spin-up) under the old
 (period 8, 8 harmonics: 0.125–1 U/c) and the new (period 20, 5 harmonics: 0.05–0.25 U/c)
@@ -30,7 +30,7 @@ SIGNALS = {"old: period 8, M 8 (0.125-1 U/c)": SchroederSweep(period=8.0, n_harm
            "new: period 20, M 5 (0.05-0.25 U/c)": SchroederSweep(period=20.0, n_harmonics=5,
                                                                   amplitude=1.5)}
 TEST_SIGNAL = Sine(amplitude=1.5, omega=1.2)
-SHEDDING_OMEGA = 2 * np.pi * 0.232  # unforced St (docs/plate.md validation table)
+SHEDDING_OMEGA = 2 * np.pi * 0.232  # unforced St (docs/manual/plate.md validation table)
 HORIZONS = (1, 2, 5, 10, 20, 40)
 
 

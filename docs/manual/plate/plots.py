@@ -1,6 +1,6 @@
-"""Figures of docs/plate.md from the validation runs (validate.py) and the force log.
+"""Figures of docs/manual/plate.md from the validation runs (validate.py) and the force log.
 
-Usage: PYTHONPATH=. python docs/plate/plots.py
+Usage: PYTHONPATH=. python docs/manual/plate/plots.py
 """
 
 from __future__ import annotations

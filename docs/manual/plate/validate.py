@@ -1,6 +1,6 @@
 """Plate-flow validation runs: St, C_L and C_D at several resolutions (writes JSON + npz).
 
-Usage: PYTHONPATH=. python docs/plate/validate.py [cells[:collision[:LENGTHxHEIGHT]] ...]
+Usage: PYTHONPATH=. python docs/manual/plate/validate.py [cells[:collision[:LENGTHxHEIGHT]] ...]
 e.g. ``32:trt`` or ``32:trt:20x40`` (domain in chords; default 20x10).
 Each case: spin-up (cached checkpoint) then a recorded window, unactuated.
 """
