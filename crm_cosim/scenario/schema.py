@@ -30,62 +30,67 @@ class _Spec(BaseModel):
 class SchroederSpec(_Spec):
     """Schroeder-phased harmonic sweep (the Lorenz training signal)."""
 
-    type: Literal["schroeder"]
-    period: PositiveFloat = 0.5
-    n_harmonics: PositiveInt = 8
-    amplitude: float = 10.0
+    type: Literal["schroeder"] = Field(description='Selects this signal: "schroeder".')
+    period: PositiveFloat = Field(0.5, description=(
+        "Base period P: the harmonics are 1/P, 2/P, ..., M/P."))
+    n_harmonics: PositiveInt = Field(8, description="Number of harmonics M.")
+    amplitude: float = Field(10.0, description=(
+        "RMS value A of the signal (not its peak, which is about 1.79 A for M = 5 or 8)."))
 
 
 class CubicSineSpec(_Spec):
     """``(a sin ωt)^3`` (the Lorenz test signal)."""
 
-    type: Literal["cubic_sine"]
-    amplitude: float = 5.0
-    omega: float = 30.0
+    type: Literal["cubic_sine"] = Field(description=(
+        'Selects this signal: "cubic_sine", (a sin ωt)³.'))
+    amplitude: float = Field(5.0, description="a.")
+    omega: float = Field(30.0, description="ω in rad per time unit.")
 
 
 class SineSpec(_Spec):
     """``a sin(ωt + φ)``."""
 
-    type: Literal["sine"]
-    amplitude: float = 1.0
-    omega: float = 1.0
-    phase: float = 0.0
+    type: Literal["sine"] = Field(description='Selects this signal: "sine".')
+    amplitude: float = Field(1.0, description="a.")
+    omega: float = Field(1.0, description="ω in rad per time unit.")
+    phase: float = Field(0.0, description="φ in rad.")
 
 
 class ChirpSpec(_Spec):
     """Linear chirp from ``f0`` to ``f1`` Hz over ``duration`` from ``t0``."""
 
-    type: Literal["chirp"]
-    f0: PositiveFloat = 0.1
-    f1: PositiveFloat = 10.0
-    duration: PositiveFloat = 10.0
-    amplitude: float = 1.0
-    t0: float = 0.0
+    type: Literal["chirp"] = Field(description='Selects this signal: "chirp".')
+    f0: PositiveFloat = Field(0.1, description="Start frequency in Hz.")
+    f1: PositiveFloat = Field(10.0, description="End frequency in Hz.")
+    duration: PositiveFloat = Field(10.0, description=(
+        "Time over which the frequency sweeps from f0 to f1."))
+    amplitude: float = Field(1.0, description="Amplitude.")
+    t0: float = Field(0.0, description="Start time of the sweep.")
 
 
 class PRBSSpec(_Spec):
     """Pseudo-random binary sequence (seeded by ``seeds.excitation`` unless ``seed``)."""
 
-    type: Literal["prbs"]
-    amplitude: float = 1.0
-    hold: PositiveFloat = 0.05
-    seed: int | None = None
-    t0: float = 0.0
+    type: Literal["prbs"] = Field(description='Selects this signal: "prbs".')
+    amplitude: float = Field(1.0, description="The signal is +amplitude or -amplitude.")
+    hold: PositiveFloat = Field(0.05, description="Time each value is held.")
+    seed: int | None = Field(None, description="Seed of the sequence (default: seeds.excitation).")
+    t0: float = Field(0.0, description="Start time of the sequence.")
 
 
 class ConstantSpec(_Spec):
     """``u(t) = value`` (0 = free run)."""
 
-    type: Literal["constant"]
-    value: float = 0.0
+    type: Literal["constant"] = Field(description='Selects this signal: "constant".')
+    value: float = Field(0.0, description="u(t) = value (0 = free run).")
 
 
 class SumSpec(_Spec):
     """The sum of several signals."""
 
-    type: Literal["sum"]
-    terms: list[SignalSpec] = Field(min_length=1)
+    type: Literal["sum"] = Field(description='Selects this signal: "sum".')
+    terms: list[SignalSpec] = Field(min_length=1, description=(
+        "The signal tables that are added (at least one)."))
 
 
 SignalSpec = Annotated[
@@ -105,9 +110,12 @@ class ImagesSpec(_Spec):
     the FMU's string parameter ``parameter`` and logs each image file that appears there
     (named ``<anything>_<time>.png``/``.jpg``/``.webp``) on ``topic`` at its time."""
 
-    parameter: str = "snapshot_dir"
-    topic: str | None = Field(default=None, pattern=r"^/[A-Za-z0-9_/\-]+$")
-    frame_id: str = ""
+    parameter: str = Field("snapshot_dir", description=(
+        "The FMU's string parameter that receives the image directory the runner creates."))
+    topic: str | None = Field(default=None, pattern=r"^/[A-Za-z0-9_/\-]+$", description=(
+        "Log topic of the images (default /<plant>/images); not one of the log's own "
+        "channels."))
+    frame_id: str = Field("", description="frame_id of each foxglove.CompressedImage message.")
 
     @field_validator("topic")
     @classmethod
@@ -131,21 +139,49 @@ class PlantSpec(_Spec):
     :class:`ImagesSpec`.
     """
 
-    name: str = Field(pattern=r"^[A-Za-z_][A-Za-z0-9_\-]*$")
-    fmu: str | None = None
-    replay: str | None = None
-    time_column: str | None = None
-    fmi_version: Literal["2.0", "3.0"] | None = None
-    kind: Literal["cs", "me"] = "cs"
-    integrator: Literal["cvode", "rk4"] = "cvode"
-    tolerance: PositiveFloat = 1e-10
-    integrator_step: PositiveFloat | None = None
-    inputs: list[str] | None = None
-    outputs: list[str] | None = None
-    parameters: dict[str, Scalar] = {}
-    start_values: dict[str, Scalar] = {}
-    images: ImagesSpec | None = None
-    description: str = ""
+    name: str = Field(pattern=r"^[A-Za-z_][A-Za-z0-9_\-]*$", description=(
+        "Plant name, used as name.variable and in the log channel /plant/<name>."))
+    fmu: str | None = Field(None, description=(
+        '"lorenz" or "plate" (built in, built from source when needed) or a path to any .fmu,'
+        " relative to the scenario file."))
+    replay: str | None = Field(None, description=(
+        "Instead of fmu: a recorded log (CSV: a header, a time column, then value columns; "
+        "e.g. a DNS force log or replay --export-csv output) replayed open loop; outputs "
+        "default to every value column, inputs are accepted and ignored. FMU keys (kind, "
+        "parameters, ...) are errors here."))
+    time_column: str | None = Field(None, description=(
+        "Only with replay: the time column (default: the first)."))
+    fmi_version: Literal["2.0", "3.0"] | None = Field(None, description=(
+        'Which build of a built-in FMU, "2.0" or "3.0" (a number such as --set '
+        "plants.lorenz.fmi_version=3.0 gives is read the same); for a file it must match the "
+        "FMU."))
+    kind: Literal["cs", "me"] = Field("cs", description=(
+        '"cs" (Co-Simulation) or "me" (Model Exchange, integrated by the plant adapter).'))
+    integrator: Literal["cvode", "rk4"] = Field("cvode", description=(
+        'Only with kind = "me": "cvode" (relative tolerance) or "rk4" (fixed step).'))
+    tolerance: PositiveFloat = Field(1e-10, description=(
+        'Only with kind = "me" and integrator = "cvode": relative tolerance.'))
+    integrator_step: PositiveFloat | None = Field(None, description=(
+        'Only with kind = "me" and integrator = "rk4": the fixed step (default: the '
+        "communication step)."))
+    inputs: list[str] | None = Field(None, description=(
+        "Variables to drive (default: every input of the FMU)."))
+    outputs: list[str] | None = Field(None, description=(
+        "Variables to read (default: every output of the FMU)."))
+    parameters: dict[str, Scalar] = Field({}, description=(
+        "Name -> value, set before initialisation; each must be settable in the "
+        "modelDescription (the Lorenz FMU: sigma rho beta x0 y0 z0 rk4_step)."))
+    start_values: dict[str, Scalar] = Field({}, description=(
+        "Name -> start value, set before initialisation; each must be settable in the "
+        "modelDescription."))
+    images: ImagesSpec | None = Field(None, description=(
+        "Record the image files the FMU writes (FMU plants only; FMI 2.0 has no binary "
+        "variables): the runner passes a fresh directory in the string parameter, logs every "
+        "image that appears there (<anything>_<time>.png/.jpg/.webp) as "
+        "foxglove.CompressedImage at its time, deletes it, and removes the directory after "
+        "the run. The parameter must not also be set in parameters. The plate scenarios use "
+        "it for vorticity images."))
+    description: str = Field("", description="Free text.")
 
     @field_validator("fmi_version", mode="before")
     @classmethod
@@ -211,23 +247,44 @@ class ModelSpec(_Spec):
     type are ignored by it.
     """
 
-    type: Literal["crm", "sindyc", "dmdc"] = "crm"
-    features: list[str] = Field(min_length=1)
-    inputs: list[str] = []
-    fit: list[str] = Field(min_length=1)
-    test: list[str] = []
-    n_clusters: PositiveInt | Literal["auto"] = 10
-    k_range: tuple[PositiveInt, PositiveInt] = (2, 20)
-    k_selection: bool = True
-    poly_order: PositiveInt = 2
-    n_init: PositiveInt = 10
-    decomposition: Literal["pinv", "idw", "knn", "lasso"] = "pinv"
-    optimizer: Literal["lstsq", "stlsq", "lasso"] = "lstsq"
-    threshold: Annotated[float, Field(ge=0.0)] = 0.0
-    qr_tol: PositiveFloat = 1e-10
-    derivative: Literal["central4", "central2", "given"] = "central4"
-    rank: PositiveInt | None = None
-    valid_time_tolerance: PositiveFloat = 0.2
+    type: Literal["crm", "sindyc", "dmdc"] = Field("crm", description='"crm", "sindyc" or "dmdc".')
+    features: list[str] = Field(min_length=1, description=(
+        "Plant variables the model describes (var, or plant.var when several plants have it);"
+        " a model reads one plant."))
+    inputs: list[str] = Field([], description=(
+        "Plant inputs of the model; empty: the model is autonomous (fitted, tested, recorded "
+        "and replayed like any other, but no controller can use it), as for an FMU without "
+        "inputs."))
+    fit: list[str] = Field(min_length=1, description=(
+        "Phases the model is fitted on (consecutive; fitted right after the last one)."))
+    test: list[str] = Field([], description="Phases the model is validated on.")
+    n_clusters: PositiveInt | Literal["auto"] = Field(10, description=(
+        'K, or "auto": the elbow of J_i/J_T over k_range, i.e. the smallest K after which one'
+        " more cluster raises J_i/J_T by less than 0.01 (k-means with n_init restarts per K; "
+        "--refit repeats the choice)."))
+    k_range: tuple[PositiveInt, PositiveInt] = Field((2, 20), description=(
+        '[low, high]: the K tried for n_clusters = "auto" and for the k_selection curve.'))
+    k_selection: bool = Field(True, description=(
+        "Compute the J_i/J_T and BIC curve over k_range after the fit, for /model and the "
+        "plots (about 0.7 s for the Lorenz data, k-means with at most 3 restarts per K). With"
+        ' n_clusters = "auto" the logged curve is the one K was chosen on (computed once).'))
+    poly_order: PositiveInt = Field(2, description="Library degree p.")
+    n_init: PositiveInt = Field(10, description="k-means restarts.")
+    decomposition: Literal["pinv", "idw", "knn", "lasso"] = Field("pinv", description=(
+        "How cluster coefficients are computed: \"pinv\" (the authors'), \"idw\" (inverse "
+        'distance), "knn", "lasso" (sparse); the names of '
+        "ClusterRegressionModel(decomposition=...)."))
+    optimizer: Literal["lstsq", "stlsq", "lasso"] = Field("lstsq", description=(
+        '"lstsq", "stlsq" or "lasso": the regression of the coefficient dynamics.'))
+    threshold: Annotated[float, Field(ge=0.0)] = Field(0.0, description=(
+        "λ of the optimizer (0: least squares). For SINDYc, threshold > 0 selects STLSQ."))
+    qr_tol: PositiveFloat = Field(1e-10, description="QR pivot tolerance of the library pruning.")
+    derivative: Literal["central4", "central2", "given"] = Field("central4", description=(
+        'Finite differences of the training data: "central4" or "central2".'))
+    rank: PositiveInt | None = Field(None, description="DMDc SVD rank (default: full).")
+    valid_time_tolerance: PositiveFloat = Field(0.2, description=(
+        "Valid prediction time: how long the test-phase error stays below this fraction of "
+        "the data's RMS spread."))
 
     @field_validator("k_range")
     @classmethod
@@ -250,32 +307,36 @@ class ModelSpec(_Spec):
 class PointTarget(_Spec):
     """A point in feature space (a fixed point, or any point off the attractor)."""
 
-    kind: Literal["point"]
-    point: list[float] = Field(min_length=1)
+    kind: Literal["point"] = Field(description='Selects this target: "point".')
+    point: list[float] = Field(min_length=1, description=(
+        "The point, one value per feature (a fixed point, or any point off the attractor)."))
 
 
 class ClusterTarget(_Spec):
     """A cluster centroid, by index."""
 
-    kind: Literal["cluster"]
-    cluster: Annotated[int, Field(ge=0)]
+    kind: Literal["cluster"] = Field(description='Selects this target: "cluster".')
+    cluster: Annotated[int, Field(ge=0)] = Field(description=(
+        "The cluster index k (0-based, the model's numbering)."))
 
 
 class FeatureGoalTarget(_Spec):
     """The cluster whose centroid has the highest/lowest value of a feature."""
 
-    kind: Literal["feature_goal"]
-    feature: str
-    goal: Literal["highest", "lowest"]
+    kind: Literal["feature_goal"] = Field(description='Selects this target: "feature_goal".')
+    feature: str = Field(description='Feature name, e.g. "z" ("C_L" on the plate).')
+    goal: Literal["highest", "lowest"] = Field(description=(
+        '"highest" or "lowest": the cluster whose centroid has that value of the feature.'))
 
 
 class LobeTarget(_Spec):
     """Stay in one lobe (community) of the cluster graph: the one whose centroids have the
     lower (``left``) or higher (``right``) mean of ``feature``."""
 
-    kind: Literal["lobe"]
-    lobe: Literal["left", "right"]
-    feature: str = "x"
+    kind: Literal["lobe"] = Field(description='Selects this target: "lobe".')
+    lobe: Literal["left", "right"] = Field(description=(
+        '"left" or "right": the community with the lower or higher mean of feature.'))
+    feature: str = Field("x", description="The feature that tells left from right.")
 
 
 class HoppingTarget(_Spec):
@@ -287,12 +348,18 @@ class HoppingTarget(_Spec):
     ``cycle`` the tour starts again after its last cluster.
     """
 
-    kind: Literal["hopping"]
-    clusters: list[Annotated[int, Field(ge=0)]] = []
-    between: list[Literal["left", "right"]] = []
-    feature: str = "x"
-    reach_distance: PositiveFloat | None = None
-    cycle: bool = True
+    kind: Literal["hopping"] = Field(description='Selects this target: "hopping".')
+    clusters: list[Annotated[int, Field(ge=0)]] = Field([], description=(
+        "The cluster indices to hop through (or give between)."))
+    between: list[Literal["left", "right"]] = Field([], description=(
+        'Alternate between the central clusters of the lobes, e.g. ["left", "right"] (or give'
+        " clusters)."))
+    feature: str = Field("x", description="The feature that tells left from right (with between).")
+    reach_distance: PositiveFloat | None = Field(None, description=(
+        "A cluster also counts as reached within this distance of its centroid (default: only"
+        " when the state is assigned to it)."))
+    cycle: bool = Field(True, description=(
+        "Start the tour again after its last cluster (else the last one is kept)."))
 
     @model_validator(mode="after")
     def _one_schedule(self) -> HoppingTarget:
@@ -304,9 +371,12 @@ class HoppingTarget(_Spec):
 class FlipperTarget(_Spec):
     """Wait until the state reaches a flipper cluster, then steer to ``then``."""
 
-    kind: Literal["flipper"]
-    then: SimpleTarget
-    flipper: Annotated[int, Field(ge=0)] | None = None
+    kind: Literal["flipper"] = Field(description='Selects this target: "flipper".')
+    then: SimpleTarget = Field(description=(
+        "The target after the flipper is reached: a cluster, feature_goal or lobe target."))
+    flipper: Annotated[int, Field(ge=0)] | None = Field(None, description=(
+        "The flipper cluster to wait for (default: the flipper most likely to lead into "
+        "then's community)."))
 
     @model_validator(mode="after")
     def _then_is_a_cluster(self) -> FlipperTarget:
@@ -336,24 +406,38 @@ Weight = float | list[float] | list[list[float]]
 class ControllerSpec(_Spec):
     """The cluster-model MPC (paper Section 2.3) driving ``model``'s inputs."""
 
-    type: Literal["mpc"] = "mpc"
-    model: str = "model"
-    period: PositiveFloat = 0.01
-    n_p: PositiveInt = 10
-    n_c: PositiveInt | None = None
-    Q: Weight = 1.0
-    R_u: Weight = 1e-3
-    R_du: Weight = 1e-3
-    u_min: float | list[float] = -50.0
-    u_max: float | list[float] = 50.0
-    solver: Literal["sqp", "ipopt"] = "sqp"
-    max_iter: PositiveInt = 50
-    max_time: PositiveFloat | None = None
-    rk4_substeps: PositiveInt = 1
-    unforced_baseline: bool = True
-    reach_radius: PositiveFloat = 1.0
-    solver_options: dict[str, Any] = {}
-    target: TargetSpec
+    type: Literal["mpc"] = Field("mpc", description=(
+        'The controller: "mpc" (the cluster-model MPC).'))
+    model: str = Field("model", description='Model to control with ("model" = the [model] table).')
+    period: PositiveFloat = Field(0.01, description="MPC sample time Ts, a multiple of step_size.")
+    n_p: PositiveInt = Field(10, description="Prediction horizon.")
+    n_c: PositiveInt | None = Field(None, description=(
+        "Control horizon (default: n_p; not more than n_p)."))
+    Q: Weight = Field(1.0, description="State weight: a number, a diagonal list, or a matrix.")
+    R_u: Weight = Field(1e-3, description="Input weight: a number, a diagonal list, or a matrix.")
+    R_du: Weight = Field(1e-3, description=(
+        "Input-change weight: a number, a diagonal list, or a matrix."))
+    u_min: float | list[float] = Field(-50.0, description=(
+        "Lower input bound (one value, or one per input)."))
+    u_max: float | list[float] = Field(50.0, description=(
+        "Upper input bound (one value, or one per input)."))
+    solver: Literal["sqp", "ipopt"] = Field("sqp", description='"sqp" or "ipopt".')
+    max_iter: PositiveInt = Field(50, description="Iteration cap per solve.")
+    max_time: PositiveFloat | None = Field(None, description=(
+        "Time cap per solve in s (default: none)."))
+    rk4_substeps: PositiveInt = Field(1, description="RK4 sub-steps per Ts.")
+    unforced_baseline: bool = Field(True, description=(
+        "Simulate the unforced plant over this controller's windows for the summary's "
+        "unforced: rows (false for expensive plants)."))
+    reach_radius: PositiveFloat = Field(1.0, description=(
+        "Distance to the target (feature units) that counts as reached for the summary's time"
+        " to stay within (the plate scenarios: 0.05)."))
+    solver_options: dict[str, Any] = Field({}, description=(
+        "Extra CasADi nlpsol options merged into the defaults, e.g. { convexify_strategy = "
+        '"regularize" } for the SQP or { ipopt = { tol = 1e-6 } } (an unknown option fails '
+        "when the controller is built, naming controller)."))
+    target: TargetSpec = Field(description=(
+        "The target table: kind point, cluster, feature_goal, lobe, hopping or flipper."))
 
     @model_validator(mode="after")
     def _horizons(self) -> ControllerSpec:
@@ -373,11 +457,22 @@ class PhaseSpec(_Spec):
     no connection drives).
     """
 
-    name: str = Field(pattern=r"^[A-Za-z0-9_\-]+$")
-    duration: PositiveFloat
-    excitation: SignalSpec | None = None
-    controller: str | list[str] | None = None
-    inputs: list[str] | None = None
+    name: str = Field(pattern=r"^[A-Za-z0-9_\-]+$", description=(
+        "Phase name, unique; fit, test and controller references use it."))
+    duration: PositiveFloat = Field(description=(
+        "Duration, a multiple of step_size. Phases run in order on the same plant state; with"
+        " neither excitation nor controller the plants run free, their inputs keeping the "
+        "values they have (a warm-up, an unforced stretch, or the only kind of phase a plant "
+        "without inputs has)."))
+    excitation: SignalSpec | None = Field(None, description=(
+        "A signal table driving the phase's inputs (an excitation with nothing to drive is an"
+        " error)."))
+    controller: str | list[str] | None = Field(None, description=(
+        "Instead of excitation: a controller name, or a list of names run together (one per "
+        "plant)."))
+    inputs: list[str] | None = Field(None, description=(
+        "The plant inputs the excitation drives (default: every plant input that no "
+        "connection drives)."))
 
     @model_validator(mode="after")
     def _one_driver(self) -> PhaseSpec:
@@ -398,27 +493,40 @@ class PhaseSpec(_Spec):
 class Seeds(_Spec):
     """Seeds: ``model`` (k-means restarts), ``excitation`` (random signals)."""
 
-    model: Annotated[int, Field(ge=0, le=2**32 - 1)] = 0  # what k-means accepts
-    excitation: Annotated[int, Field(ge=0)] = 0
+    model: Annotated[int, Field(ge=0, le=2**32 - 1)] = Field(0, description=(
+        "k-means seed (also for refits)."))  # what k-means accepts
+    excitation: Annotated[int, Field(ge=0)] = Field(0, description="Seed of random signals.")
 
 
 class Scenario(_Spec):
     """A validated scenario.  ``source`` is the file it came from (set by the loader)."""
 
-    name: str = ""
-    description: str = ""
-    step_size: PositiveFloat
-    time_unit: str = Field(default="s", min_length=1, max_length=16)
-    log: str | None = None
-    seeds: Seeds = Seeds()
-    plants: list[PlantSpec] = Field(min_length=1)
-    connections: list[tuple[str, str]] = []
-    phases: list[PhaseSpec] = Field(min_length=1)
-    model: ModelSpec | None = None
-    models: dict[str, ModelSpec] = {}
-    controller: ControllerSpec | None = None
-    controllers: dict[str, ControllerSpec] = {}
-    source: str = ""
+    name: str = Field("", description="Run name, used in the log name (default: the file stem).")
+    description: str = Field("", description="Free text.")
+    step_size: PositiveFloat = Field(description="Communication step (required).")
+    time_unit: str = Field(default="s", min_length=1, max_length=16, description=(
+        "Unit of the time axis in the printed summary and validate (the plate scenarios: "
+        '"c/U", convective times). Durations, periods and step_size are in this unit.'))
+    log: str | None = Field(None, description=(
+        "Log path, relative to the working directory; {name} and {utc} are substituted "
+        "(default logs/<name>-<UTC>.mcap; --log wins). A time-stamped name that exists "
+        "already gets -2, -3, ...; a fixed name is overwritten."))
+    seeds: Seeds = Field(Seeds(), description="Seeds of the k-means and of random signals.")
+    plants: list[PlantSpec] = Field(min_length=1, description=(
+        "The plants (at least one, unique names)."))
+    connections: list[tuple[str, str]] = Field([], description=(
+        '[["plantA.output", "plantB.input"], ...]: outputs copied to inputs at every step '
+        "(one-step delay)."))
+    phases: list[PhaseSpec] = Field(min_length=1, description=(
+        "The phases, run in order (at least one, unique names)."))
+    model: ModelSpec | None = Field(None, description='The model, named "model".')
+    models: dict[str, ModelSpec] = Field({}, description="Further models by name.")
+    controller: ControllerSpec | None = Field(None, description=(
+        'The controller, named "controller".'))
+    controllers: dict[str, ControllerSpec] = Field({}, description=(
+        "Further controllers by name (one per plant)."))
+    source: str = Field("", description=(
+        "The file the scenario came from (set by the loader, not written in a file)."))
 
     @field_validator("plants")
     @classmethod
