@@ -74,6 +74,13 @@ def _build_parser() -> argparse.ArgumentParser:
     build.add_argument("--force", action="store_true", help="rebuild even if up to date")
     info = fmu_sub.add_parser("info", help="list an FMU's variables, FMI version and kinds")
     info.add_argument("fmu", help="path to an .fmu file, or a built-in name")
+
+    schema = sub.add_parser(
+        "schema", help="write the JSON Schema of scenario files (for editors)",
+        description="Write the JSON Schema of scenario files, for TOML editors that check "
+                    "and complete keys (taplo, Even Better TOML).")
+    schema.add_argument("--output", metavar="FILE",
+                        help="write the schema into FILE (default: stdout)")
     return parser
 
 
@@ -85,7 +92,7 @@ def _dispatch(args: argparse.Namespace) -> int:
             return commands.fmu_build_command(args.names, force=args.force)
         return commands.fmu_info_command(args.fmu)
     return {"replay": commands.replay_command, "validate": commands.validate_command,
-            "run": commands.run_command}[args.command](args)
+            "run": commands.run_command, "schema": commands.schema_command}[args.command](args)
 
 
 def _silence_stdout() -> None:

@@ -1,4 +1,5 @@
-"""The CLI's commands (``validate``, ``run``, ``replay``, ``fmu build``, ``fmu info``):
+"""The CLI's commands (``validate``, ``run``, ``replay``, ``fmu build``, ``fmu info``,
+``schema``):
 arguments in, a summary printed, an exit code out; the work itself is the runner's and the
 built-in registry's."""
 
@@ -9,7 +10,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
-from crm_cosim.errors import RunInterrupted
+from crm_cosim.errors import RunInterrupted, UsageError
 from crm_cosim.interrupts import ignore_further_interrupts
 from crm_cosim.model.base import is_cluster_model
 from crm_cosim.runner.fitting import k_selection_curve
@@ -149,4 +150,23 @@ def fmu_info_command(path_or_name: str) -> int:
     else:
         paths = [path]
     print("\n\n".join(describe_fmu(p) for p in paths))
+    return 0
+
+
+def schema_command(args: Any) -> int:
+    """``crm-cosim schema [--output FILE]``: the JSON Schema of scenario files."""
+    import json
+
+    from crm_cosim.scenario.schema import scenario_json_schema
+
+    text = json.dumps(scenario_json_schema(), indent=2, ensure_ascii=False) + "\n"
+    if args.output is None:
+        sys.stdout.write(text)
+        return 0
+    try:
+        Path(args.output).write_text(text, encoding="utf-8")
+    except OSError as error:
+        raise UsageError(f"--output {args.output}: cannot write the schema: "
+                         f"{error.strerror or error}") from None
+    print(f"schema: {args.output}")
     return 0

@@ -3,7 +3,7 @@
 The marker ``<!-- scenario-keys -->`` in ``docs/manual/scenarios.md`` is replaced at build
 time by one table row per field of :class:`crm_cosim.scenario.schema.Scenario` and of every
 table under it (key path, type, default, description), read from
-``Scenario.model_json_schema()``: the same JSON Schema that ``crm-cosim schema`` writes.
+``scenario_json_schema()``: the same JSON Schema that ``crm-cosim schema`` writes.
 A field without a ``description=`` fails the build, so the reference cannot drift.
 """
 
@@ -115,10 +115,10 @@ def key_rows(schema: dict[str, Any]) -> list[tuple[str, str, str, str]]:
 
 def key_table() -> str:
     """The Markdown table of every scenario key."""
-    from crm_cosim.scenario.schema import Scenario
+    from crm_cosim.scenario.schema import scenario_json_schema
 
     lines = ["| key | type | default | description |", "|---|---|---|---|"]
-    for path, kind, default, description in key_rows(Scenario.model_json_schema()):
+    for path, kind, default, description in key_rows(scenario_json_schema()):
         lines.append(f"| {path} | {_cell(kind)} | {default} | {_cell(description)} |")
     return "\n".join(lines)
 

@@ -566,3 +566,14 @@ class Scenario(_Spec):
     def duration(self) -> float:
         """Total simulated time of all phases."""
         return sum(p.duration for p in self.phases)
+
+
+def scenario_json_schema() -> dict[str, Any]:
+    """The JSON Schema (draft 2020-12) of scenario files, for editors (``crm-cosim schema``)
+    and the documentation's key table: :class:`Scenario`'s, less ``source``, which the
+    loader sets and a file must not."""
+    schema = Scenario.model_json_schema()
+    schema["properties"].pop("source")
+    schema.pop("title", None)
+    return {"$schema": "https://json-schema.org/draft/2020-12/schema",
+            "title": "crm-cosim scenario file", **schema}

@@ -1,6 +1,7 @@
 """How well a plate run's CRM predicts the flow *under its own MPC*, from the run's log.
 
-Usage: ``PYTHONPATH=. python docs/manual/plate/closed_loop_prediction.py logs/plate_high_lift-*.mcap``
+Usage: ``PYTHONPATH=. python docs/manual/plate/closed_loop_prediction.py \
+    logs/plate_high_lift-*.mcap``
 
 For every other sample of the control phase the fitted model is integrated for 0.5 and
 1 c/U (the MPC horizon) from the measured state under the jet that was actually applied;
