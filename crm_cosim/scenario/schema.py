@@ -1,4 +1,9 @@
-"""The scenario schema: one pydantic model per TOML table, unknown keys forbidden."""
+"""The scenario schema: one pydantic model per TOML table, unknown keys forbidden.
+
+Why this module is long: every field carries its ``description=``, the reference the
+documentation's key table and ``crm-cosim schema`` are generated from; the tables stay
+together so that one file is the whole scenario format.
+"""
 
 from __future__ import annotations
 
