@@ -1,0 +1,56 @@
+# The documentation site: `python -m mkdocs build --strict -f docs/mkdocs.yml`
+# (tests/docs/test_site.py builds it so a broken link or API reference fails).
+site_name: crm-cosim
+site_description: Cluster regression model control of FMU plants, recorded to MCAP.
+docs_dir: manual
+strict: true
+
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - content.code.copy
+
+nav:
+  - Home: index.md
+  - The cluster regression model: model.md
+  - Plants as FMUs: fmus.md
+  - Closed-loop control: control.md
+  - Scenarios, logs and replay: scenarios.md
+  - The flow plant: plate.md
+  - Errors: errors.md
+  - Tests: tests.md
+  - Performance: performance.md
+  - Architecture: architecture.md
+  - API reference: api.md
+
+# the scenario key table of scenarios.md is generated from the schema's descriptions
+hooks:
+  - scenario_keys.py
+
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
+
+markdown_extensions:
+  - toc:
+      permalink: true
+  - tables
+  - admonition
+  - pymdownx.superfences
+
+plugins:
+  - search
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [..]
+          options:
+            docstring_style: sphinx
+            show_source: false
+            show_root_heading: true
+            members_order: source
+            filters: ["!^_"]
