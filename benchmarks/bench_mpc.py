@@ -1,7 +1,7 @@
 """Solve time of ClusterMPC (CasADi, exact derivatives) against a SciPy SLSQP port of the
 authors' approach (finite-difference gradients), same model, horizon and cost, same states.
 
-1. Fit the CRM (K = 10, p = 2) on the reference training data (DESIGN.md).
+1. Fit the CRM (K = 10, p = 2) on the reference training data (crm_cosim.reference).
 2. Run 5 s of fixed-point control with ClusterMPC against the Lorenz system (numpy RK4,
    the same system as the FMU), recording the 500 states the MPC was given.
 3. Re-solve those states in sequence, each method warm-started from its own previous

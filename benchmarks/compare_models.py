@@ -1,6 +1,6 @@
 """Fixed-point control of the Lorenz FMU with the same MPC over CRM, SINDYc and DMDc.
 
-Runs the reference experiment (DESIGN.md) on the built-in Lorenz FMU through the
+Runs the reference experiment (crm_cosim.reference) on the built-in Lorenz FMU through the
 orchestrator: training (Schroeder) and testing ((5 sin 30t)^3) phases, the three models
 fitted on the training phase, then 5 s of MPC (n_p = n_c = 10, Ts = 0.01, Q = I,
 R_u = R_du = 1e-3, u in [-50, 50]) to (-sqrt 72, -sqrt 72, 27) from the end-of-test state.

@@ -1,4 +1,4 @@
-"""Constants of the paper's reference Lorenz experiment (DESIGN.md) and a plain RK4 simulator.
+"""Constants of the paper's reference Lorenz experiment and a plain RK4 simulator.
 
 The simulator integrates the forced Lorenz system with the input held constant over each
 step (zero-order hold, the FMI Co-Simulation semantics), so that data made here and data

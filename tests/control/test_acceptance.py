@@ -1,5 +1,5 @@
 """Acceptance on the reference Lorenz experiment: the MPC over the CRM fitted on the FMU's
-training phase controls the built-in Lorenz FMU through the orchestrator (DESIGN.md
+training phase controls the built-in Lorenz FMU through the orchestrator (the paper's
 constants: n_p = n_c = 10, Ts = 0.01, Q = I, R_u = R_Δu = 1e-3, u ∈ [−50, 50])."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The reference Lorenz data the model tests use, checked against DESIGN.md's formulas
+"""The reference Lorenz data the model tests use, checked against the paper's formulas
 written out independently here (so a wrong constant in crm_cosim.reference cannot make
 every other test agree with itself)."""
 
