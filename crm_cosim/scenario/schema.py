@@ -467,8 +467,9 @@ class PhaseSpec(_Spec):
     duration: PositiveFloat = Field(description=(
         "Duration, a multiple of step_size. Phases run in order on the same plant state; with"
         " neither excitation nor controller the plants run free, their inputs keeping the "
-        "values they have (a warm-up, an unforced stretch, or the only kind of phase a plant "
-        "without inputs has)."))
+        "values they have (the FMU's start values until a phase drives them, then the last "
+        "value of the phase before): a warm-up, an unforced stretch, or the only kind of "
+        "phase a plant without inputs has."))
     excitation: SignalSpec | None = Field(None, description=(
         "A signal table driving the phase's inputs (an excitation with nothing to drive is an"
         " error)."))
@@ -515,7 +516,8 @@ class Scenario(_Spec):
     log: str | None = Field(None, description=(
         "Log path, relative to the working directory; {name} and {utc} are substituted "
         "(default logs/<name>-<UTC>.mcap; --log wins). A time-stamped name that exists "
-        "already gets -2, -3, ...; a fixed name is overwritten."))
+        "already (two runs in the same second) gets -2, -3, ...; a fixed name is "
+        "overwritten."))
     seeds: Seeds = Field(Seeds(), description="Seeds of the k-means and of random signals.")
     plants: list[PlantSpec] = Field(min_length=1, description=(
         "The plants (at least one, unique names)."))
