@@ -30,8 +30,16 @@ def _bound(node: dict[str, Any]) -> str:
     return ""
 
 
+def _unwrap(node: dict[str, Any]) -> dict[str, Any]:
+    """``{"allOf": [X], ...}`` (how older pydantic puts a default beside a ``$ref``) as X."""
+    if len(node.get("allOf", ())) == 1:
+        return {**node["allOf"][0], **{k: v for k, v in node.items() if k != "allOf"}}
+    return node
+
+
 def _type(node: dict[str, Any]) -> str:
     """A short reading of a JSON Schema node: ``number > 0``, ``list of string``, ..."""
+    node = _unwrap(node)
     if "const" in node:
         return json.dumps(node["const"])
     if "enum" in node:
@@ -60,7 +68,9 @@ def _type(node: dict[str, Any]) -> str:
 def _tables(node: dict[str, Any], path: str) -> list[tuple[str, str]]:
     """The tables (``$defs`` names) a field holds, each with the key path of its keys."""
     found = []
+    node = _unwrap(node)
     for branch in node.get("anyOf", [node]):
+        branch = _unwrap(branch)
         name = _ref_name(branch)
         if name:
             found.append((name, path))
