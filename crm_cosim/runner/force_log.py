@@ -31,7 +31,7 @@ SHIPPED_LOG = fmu_source_dir("plate") / "data" / "plate_force_log.csv"
 
 TRAINING_SIGNAL = SchroederSweep(period=20.0, n_harmonics=5, amplitude=1.5)
 """Jet ratio u_jet/U for training: 5 harmonics of a 20 c/U base period (0.05-0.25 U/c, up to
-the shedding frequency), the plate scenarios' training signal (see docs/plate.md)."""
+the shedding frequency), the plate scenarios' training signal (see docs/manual/plate.md)."""
 LOG_PARAMETERS: dict[str, Any] = {"cells_per_chord": 16, "collision": "cumulant",
                                   "spinup_time": 80.0}
 LOG_DURATION = 40.0
