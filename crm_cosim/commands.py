@@ -101,7 +101,7 @@ def replay_command(args: Any) -> int:
             elif name in replay.models and is_cluster_model(replay.models[name]):
                 _, X, _ = training_data(replay, name)
                 k_curves[name] = k_selection_curve(
-                    X, replay.scenario.all_models[name], replay.scenario.seeds.model)
+                    X, replay.scenario.all_models[name], replay.scenario.seeds.random_state)
         written = plots_from_arrays(args.plots, replay.scenario, replay.data, replay.models,
                                     replay.analysis, k_curves)
         print(f"plots: {len(written)} figures in {args.plots}")

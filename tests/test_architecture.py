@@ -122,6 +122,6 @@ def test_no_import_circle_between_modules():
 def test_no_module_over_500_lines_without_a_reason():
     """A long module says why at its top (``Why this module is long:``)."""
     long = [str(p.relative_to(PACKAGE)) for p in PACKAGE.rglob("*.py")
-            if len(p.read_text().splitlines()) > 550
+            if len(p.read_text().splitlines()) > 500
             and "Why this module is long:" not in p.read_text()[:3000]]
     assert long == []

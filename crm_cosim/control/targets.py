@@ -20,6 +20,9 @@ Targets:
   the target cluster (paper Fig. 3B).
 
 Cluster indices are the model's labels (``labels_`` / ``assign``), 0-based.
+
+Why this module is long: the six target kinds share one protocol and the cluster map
+they bind to (lobes, communities, flippers); they are read and tested side by side.
 """
 
 from __future__ import annotations

@@ -20,6 +20,9 @@ Cluster numbering: k-means labels are arbitrary, so clusters are renumbered 0…
 order in which the training trajectory first enters them (cluster 0 holds the first
 sample).  The numbering is a function of the data and the partition only (not of k-means'
 internal label order); it is 0-based, unlike the paper's 1-based figures.
+
+Why this module is long: the estimator's fit, prediction, encoding, dynamics and its
+JSON + npz persistence share its fitted attributes; split, each would need the others'.
 """
 
 from __future__ import annotations

@@ -94,7 +94,7 @@ def load_replay(path: str | Path) -> Replay:
             if len(t) > 1:
                 replay.analysis[name] = cluster_analysis(
                     model, np.asarray(model.assign(X), dtype=int), float(t[1] - t[0]),
-                    scenario.seeds.model)
+                    scenario.seeds.random_state)
         replay.tests[name] = evaluate_model(spec, model, data, columns)
     return replay
 
@@ -114,7 +114,7 @@ def refit(replay: Replay, name: str) -> Any:
     spec = replay.scenario.all_models[name]
     columns = replay.data.columns(spec)
     t, X, U = training_data(replay, name)
-    return fit_model(spec, replay.scenario.seeds.model, t, X, U,
+    return fit_model(spec, replay.scenario.seeds.random_state, t, X, U,
                                 columns.feature_names, columns.input_names)
 
 

@@ -359,17 +359,17 @@ def _fit_model(run: _Run, name: str) -> None:
         run.progress.message(f"{'':>12} fitting model {name!r} ({spec.type}) on {len(t)} "
                              "samples ...")
     t_fit = time.perf_counter()
-    model = fit_model(spec, scenario.seeds.model, t, X, U, columns.feature_names,
+    model = fit_model(spec, scenario.seeds.random_state, t, X, U, columns.feature_names,
                       columns.input_names)
     fit_seconds = time.perf_counter() - t_fit
     run.models[name], run.columns[name] = model, columns
     analysis = None
     if is_cluster_model(model):
         labels = np.asarray(model.assign(X), dtype=int)
-        analysis = cluster_analysis(model, labels, float(t[1] - t[0]), scenario.seeds.model)
+        analysis = cluster_analysis(model, labels, float(t[1] - t[0]), scenario.seeds.random_state)
         run.analysis[name] = analysis
         if spec.k_selection or spec.n_clusters == "auto" or run.plots:
-            run.k_curves[name] = k_selection_curve(X, spec, scenario.seeds.model)
+            run.k_curves[name] = k_selection_curve(X, spec, scenario.seeds.random_state)
     t_now = windows[-1][1]
     if run.recorder is not None:
         with run.interrupts.deferred():

@@ -12,6 +12,7 @@ KEYS = {
     "model": {"order": "poly_order", "coefficients": "decomposition",
               "regression": "optimizer", "qr_tolerance": "qr_tol"},
     "target": {"tolerance": "reach_distance", "repeat": "cycle"},
+    "seeds": {"model": "random_state"},
 }
 
 #: (table kind, new key) -> {old value: new value}
@@ -26,6 +27,9 @@ def _tables(data: dict[str, Any]) -> Iterator[tuple[str, str, dict[str, Any]]]:
     def table(value: Any) -> dict[str, Any] | None:
         return value if isinstance(value, dict) else None
 
+    seeds = table(data.get("seeds"))
+    if seeds is not None:
+        yield "seeds", "seeds", seeds
     models = [("model", table(data.get("model")))]
     models += [(f"models.{name}", table(spec))
                for name, spec in (table(data.get("models")) or {}).items()]

@@ -497,10 +497,11 @@ class PhaseSpec(_Spec):
 
 
 class Seeds(_Spec):
-    """Seeds: ``model`` (k-means restarts), ``excitation`` (random signals)."""
+    """Seeds: ``random_state`` (the models' k-means restarts, passed as their
+    ``random_state``), ``excitation`` (random signals)."""
 
-    model: Annotated[int, Field(ge=0, le=2**32 - 1)] = Field(0, description=(
-        "k-means seed (also for refits)."))  # what k-means accepts
+    random_state: Annotated[int, Field(ge=0, le=2**32 - 1)] = Field(0, description=(
+        "The models' random_state: the k-means seed (also for refits)."))  # k-means' range
     excitation: Annotated[int, Field(ge=0)] = Field(0, description="Seed of random signals.")
 
 

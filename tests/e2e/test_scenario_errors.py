@@ -75,7 +75,9 @@ CASES = {
     "--set of a value that is not TOML": (["controller.target={kind=}"],
                                           ["--set 'controller.target={kind=}': the value is "
                                            "not valid TOML"]),
-    "seed out of range": (["seeds.model=-1"], ["seeds.model: expected a number >= 0 (got -1)"]),
+    "seed out of range": (["seeds.random_state=-1"],
+                          ["seeds.random_state: expected a number >= 0 (got -1)"]),
+    "renamed key": (["seeds.model=1"], ["seeds.model: renamed to 'random_state'"]),
     "--set of a list index out of range": (["phases[5].duration=1"],
                                            ["phases[5]: no list item '5' (give an index 0..2 "
                                             "or a name)"]),

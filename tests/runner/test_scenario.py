@@ -275,6 +275,7 @@ def test_error_inside_a_sum_signal_names_the_term() -> None:
     ("override", "message"),
     [
         ("model.order=2", "model.order: renamed to 'poly_order'"),
+        ("seeds.model=1", "seeds.model: renamed to 'random_state'"),
         ('model.coefficients="pinv"', "model.coefficients: renamed to 'decomposition'"),
         ('model.regression="lstsq"', "model.regression: renamed to 'optimizer'"),
         ("model.qr_tolerance=1e-10", "model.qr_tolerance: renamed to 'qr_tol'"),
@@ -295,13 +296,15 @@ def test_an_old_key_names_its_new_name(override: str, message: str) -> None:
 def test_a_log_with_the_old_names_is_read_with_the_new_ones() -> None:
     from crm_cosim.scenario.renamed import migrate
 
-    old = {"model": {"order": 3, "coefficients": "sparse", "regression": "stlsq",
+    old = {"seeds": {"model": 4, "excitation": 1},
+           "model": {"order": 3, "coefficients": "sparse", "regression": "stlsq",
                      "qr_tolerance": 1e-9},
            "controller": {"target": {"kind": "flipper", "flipper": 1, "then": {
                "kind": "feature_goal", "feature": "x", "goal": "max"}}},
            "controllers": {"b": {"target": {"kind": "hopping", "clusters": [1],
                                             "tolerance": 0.1, "repeat": False}}}}
     assert migrate(old) == {
+        "seeds": {"random_state": 4, "excitation": 1},
         "model": {"poly_order": 3, "decomposition": "lasso", "optimizer": "stlsq",
                   "qr_tol": 1e-9},
         "controller": {"target": {"kind": "flipper", "flipper": 1, "then": {
