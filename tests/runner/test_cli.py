@@ -81,7 +81,7 @@ def test_log_is_complete_channel_by_channel(short_run: ShortRun) -> None:
     log = read_log(short_run.log)
     assert not log.truncated and log.status == "completed"
     assert [p.name for p in log.phases] == ["train", "test", "control"]
-    assert log.config["versions"]["crm_cosim"] and log.config["seeds"] == {"model": 0,
+    assert log.config["versions"]["crm_cosim"] and log.config["seeds"] == {"random_state": 0,
                                                                            "excitation": 0}
     assert log.model["n_clusters"] == 6 and log.model["type"] == "crm"
     assert len(log.model["centroids"]) == 6 and log.model["analysis"]["transition_matrix"]

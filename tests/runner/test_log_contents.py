@@ -34,7 +34,7 @@ def test_run_config_holds_the_resolved_scenario_versions_and_seeds(short_run: Sh
     for package in ("fmpy", "casadi", "numpy", "scikit-learn"):
         assert config["versions"][package] == metadata.version(package)
     assert config["versions"]["crm_cosim"] == "0.1.0"
-    assert config["seeds"] == {"model": 0, "excitation": 0}
+    assert config["seeds"] == {"random_state": 0, "excitation": 0}
 
 
 def test_model_record_holds_the_whole_model_and_its_analysis(short_run: ShortRun) -> None:
