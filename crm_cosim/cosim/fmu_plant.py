@@ -24,6 +24,7 @@ nothing); the ME integrators and the event iteration work on those same buffers.
 
 from __future__ import annotations
 
+import atexit
 import ctypes
 import math
 import shutil
@@ -448,6 +449,11 @@ class FMUPlant(Plant):
         self.__dict__.pop("step", None)  # the fast step must never outlive the instance
         if fmu is not None and self._worst_status >= _FATAL:
             _ABANDONED.append(fmu)
+            if self._from_pythonfmu:
+                # no FMI call is allowed, but PythonFMU's runtime must still be released
+                # before its library's exit handlers run, or they write into freed memory
+                # ("free(): corrupted unsorted chunks", exit 134, seen in a clean CI run)
+                atexit.register(release_pythonfmu_runtime, fmu.dll)
         elif fmu is not None:
             try:
                 if getattr(fmu, "component", None):

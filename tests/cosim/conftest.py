@@ -70,6 +70,21 @@ def recorder() -> RecordingObserver:
 
 
 _PYTHON_FMUS = {
+    "Raiser": '''
+        from pythonfmu import Fmi2Causality, Fmi2Slave, Real
+
+
+        class Raiser(Fmi2Slave):
+            """An FMU whose every step raises (PythonFMU reports fatal)."""
+
+            def __init__(self, **kwargs):
+                super().__init__(**kwargs)
+                self.y = 0.0
+                self.register_variable(Real("y", causality=Fmi2Causality.output))
+
+            def do_step(self, current_time, step_size):
+                raise RuntimeError("the model broke")
+    ''',
     "VanDerPol": '''
         from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 

@@ -34,6 +34,16 @@ _SCRIPT = textwrap.dedent("""
         plant.initialize(0.0)
         plant.step(0.0, 0.1)
         plant.terminate()
+    elif mode == "plant-fatal":  # the FMU's step raises: fatal, it stays loaded to the end
+        from crm_cosim.errors import PlantError
+
+        plant = FMUPlant(path)
+        plant.initialize(0.0)
+        try:
+            plant.step(0.0, 0.1)
+        except PlantError as error:
+            print("fatal:", error)
+        plant.terminate()
     else:  # FMPy alone: nothing releases, unless the helper is called
         simulate_fmu(path, stop_time=0.2, output_interval=0.1)
         if mode == "fmpy+release":
@@ -79,6 +89,16 @@ def test_no_exit_time_write_into_freed_memory(python_fmu, tmp_path, mode):
     assert "done" in out
     if mode == "fmpy+release":
         assert "released 1" in out
+    assert _errors_in(log, "finalizePythonInterpreter") == [], log[-4000:]
+
+
+@needs_valgrind
+def test_a_fatal_pythonfmu_fmu_is_released_at_exit_too(python_fmu, tmp_path):
+    """After a fatal status FMI allows no call, so the FMU stays loaded; its runtime is
+    still released before the exit handlers run (a clean CI run once aborted with
+    "free(): corrupted unsorted chunks" after the e2e test of an FMU raising in control)."""
+    out, log = _memcheck(python_fmu("Raiser"), "plant-fatal", tmp_path)
+    assert "fatal: plant" in out and "done" in out
     assert _errors_in(log, "finalizePythonInterpreter") == [], log[-4000:]
 
 
