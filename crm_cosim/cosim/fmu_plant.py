@@ -334,6 +334,9 @@ class FMUPlant(Plant):
         dll = self._fmu.dll
         component = self._fmu.component
         self._component = component
+        # fmi3Set/GetFloat64 take the number of values twice (variables, values); FMI 2 once
+        self._in_tail = (self._n_in,) if self._fmi3 else ()
+        self._out_tail = (self._n_out,) if self._fmi3 else ()
         if self._fmi3:
             self._raw_set = dll.fmi3SetFloat64
             self._raw_get = dll.fmi3GetFloat64
@@ -361,15 +364,14 @@ class FMUPlant(Plant):
     def _read_outputs(self, t: float) -> None:
         if not self._n_out:
             return
-        # fmi3GetFloat64 takes the number of values twice (variables, values); fmi2GetReal once
-        tail = (self._n_out,) if self._fmi3 else ()
-        status = self._raw_get(self._component, self._out_vr, self._n_out, self._out_c, *tail)
+        status = self._raw_get(self._component, self._out_vr, self._n_out, self._out_c,
+                               *self._out_tail)
         if status > 1:
             raise self._fail("fmi3GetFloat64" if self._fmi3 else "fmi2GetReal", status, t)
 
     def _write_inputs(self, t: float) -> None:
-        tail = (self._n_in,) if self._fmi3 else ()
-        status = self._raw_set(self._component, self._in_vr, self._n_in, self._in_c, *tail)
+        status = self._raw_set(self._component, self._in_vr, self._n_in, self._in_c,
+                               *self._in_tail)
         if status > 1:
             raise self._fail("fmi3SetFloat64" if self._fmi3 else "fmi2SetReal", status, t)
 

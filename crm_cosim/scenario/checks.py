@@ -19,10 +19,6 @@ def _fail(scenario: Scenario, key: str, message: str) -> ScenarioError:
     return ScenarioError(f"{scenario.source or 'scenario'}: {key}: {message}")
 
 
-def _is_multiple(value: float, step: float) -> bool:
-    return steps_in(value, step) is not None
-
-
 #: fewest samples a model is fitted on (the derivative stencil and the regression need some)
 _MIN_FIT_SAMPLES = 10
 
@@ -36,7 +32,7 @@ def check_consistency(scenario: Scenario) -> None:
     controller_keys = {"controller": "controller",
                        **{n: f"controllers.{n}" for n in scenario.controllers}}
     for index, phase in enumerate(scenario.phases):  # the orchestrator's rule, told early
-        if not _is_multiple(phase.duration, scenario.step_size):
+        if steps_in(phase.duration, scenario.step_size) is None:
             expected = (f"at least one step ({scenario.step_size:g} s)"
                         if phase.duration < scenario.step_size else
                         f"a multiple of step_size = {scenario.step_size:g}")
@@ -69,7 +65,7 @@ def check_consistency(scenario: Scenario) -> None:
             known = ", ".join(models) or "none defined"
             raise _fail(scenario, f"{key}.model",
                         f"unknown model {spec.model!r} (models: {known})")
-        if not _is_multiple(spec.period, scenario.step_size):
+        if steps_in(spec.period, scenario.step_size) is None:
             raise _fail(scenario, f"{key}.period",
                         f"expected a multiple of step_size = {scenario.step_size:g}, got "
                         f"{spec.period:g}")
@@ -227,7 +223,7 @@ def plant_variables(scenario: Scenario) -> dict[str, dict[str, Any]]:
                 and co_simulation.canHandleVariableCommunicationStepSize is False \
                 and experiment is not None and experiment.stepSize:
             required = float(experiment.stepSize)
-            if not _is_multiple(scenario.step_size, required):
+            if steps_in(scenario.step_size, required) is None:
                 raise _fail(scenario, "step_size",
                             f"expected a multiple of {required:g} (plant {plant.name!r}, "
                             f"{path.name}, cannot vary its communication step); got "
@@ -313,24 +309,23 @@ def check_plant_variables(scenario: Scenario) -> dict[str, dict[str, Any]]:
                             "string parameter that names the directory it writes them to")
         io_names[plant.name] = (list(plant.inputs or inputs), list(plant.outputs or outputs))
 
-    def resolve(name: str, key: str, which: int) -> str:
+    def resolve(name: str, key: str, which: int) -> tuple[str, int]:
         try:
-            return resolve_variable(name, io_names, which)[0]
+            return resolve_variable(name, io_names, which)
         except ValueError as error:
             raise _fail(scenario, key, str(error)) from None
 
     driven = set()
     for index, (source, destination) in enumerate(scenario.connections):
         resolve(source, f"connections[{index}][0]", 1)
-        resolve(destination, f"connections[{index}][1]", 0)
-        driven.add(resolve_variable(destination, io_names, 0))
+        driven.add(resolve(destination, f"connections[{index}][1]", 0))
     free_inputs = [(p, column) for p, (ins, _) in io_names.items()
                    for column in range(len(ins)) if (p, column) not in driven]
     model_keys = {"model": "model", **{n: f"models.{n}" for n in scenario.models}}
     for name, spec in scenario.all_models.items():
-        owners = {resolve(feature, f"{model_keys[name]}.features", 1)
+        owners = {resolve(feature, f"{model_keys[name]}.features", 1)[0]
                   for feature in spec.features}
-        owners |= {resolve(variable, f"{model_keys[name]}.inputs", 0)
+        owners |= {resolve(variable, f"{model_keys[name]}.inputs", 0)[0]
                    for variable in spec.inputs}
         if len(owners) > 1:
             raise _fail(scenario, model_keys[name], f"a model reads one plant, its variables "
