@@ -44,7 +44,9 @@ class BuiltInFMU:
     """One built-in FMU: where its sources are and how to build it.
 
     ``kinds`` maps each FMI version offered to the interface kinds of that FMU
-    (``("CS", "ME")``).  ``builder(spec, fmi_version, target)`` writes the ``.fmu`` file
+    (``("CS", "ME")``).  ``isolation`` is the plant's default ``isolation`` in a scenario
+    (``"none"``: in the run's process; ``"process"``: in a worker process).
+    ``builder(spec, fmi_version, target)`` writes the ``.fmu`` file
     ``target``.  The FMU is rebuilt when any file of :meth:`source_files` is newer.
     """
 
@@ -54,6 +56,7 @@ class BuiltInFMU:
     kinds: dict[str, tuple[str, ...]]
     builder: Builder
     extra_sources: tuple[Path, ...] = field(default=())
+    isolation: str = "none"
 
     def source_files(self) -> list[Path]:
         """Every file whose change requires a rebuild (sources, descriptions, builder)."""
@@ -363,6 +366,9 @@ register_fmu(BuiltInFMU(
     kinds={"2.0": ("CS",)},
     builder=_build_plate,
     extra_sources=_plate_sources(),
+    # a step takes milliseconds, so its worker costs nothing measurable, and the PythonFMU
+    # runtime (which writes into freed memory at exit unless released) stays out of the run
+    isolation="process",
 ))
 
 

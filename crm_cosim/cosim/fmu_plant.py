@@ -17,6 +17,11 @@ constant, by one of
 
 Time events (``nextEventTime``) end an integration interval exactly in both cases.
 
+With ``isolation="process"`` the FMU is loaded and stepped in a worker process instead
+(:mod:`crm_cosim.cosim.isolation`): ``inputs`` and ``outputs`` are then views on the block
+of memory it shares with the worker, and a crash, an ``exit()`` or a hang of the FMU is a
+:class:`~crm_cosim.errors.PlantError` here, not the end of this process.
+
 Why this module is long: one class binds FMI 2.0 and 3.0, Co-Simulation and Model
 Exchange, to one set of ctypes buffers and pre-bound calls (the per-step path allocates
 nothing); the ME integrators and the event iteration work on those same buffers.
@@ -45,6 +50,10 @@ _STATUS = {0: "ok", 1: "warning", 2: "discard", 3: "error", 4: "fatal", 5: "pend
 
 
 _ERROR, _FATAL = 3, 4
+
+#: seconds an isolated plant's step may take before its worker is killed as hung; far
+#: beyond any step of the built-in FMUs (the plate's slowest is a few seconds)
+DEFAULT_STEP_TIMEOUT = 300.0
 
 
 #: FMUs that returned fatal: FMI forbids any further call (not even freeInstance), and
@@ -81,15 +90,20 @@ class FMUPlant(Plant):
     by name before initialisation.  ``kind`` picks ``"CS"`` or ``"ME"`` (default CS when the
     FMU offers it).  For ME, ``integrator`` is ``"cvode"`` or ``"rk4"`` (see the module
     docstring), ``tolerance`` CVODE's relative tolerance, ``integrator_step`` the RK4 step.
+    ``isolation`` is ``"none"`` (load the FMU into this process) or ``"process"`` (a
+    worker process per plant; a step that takes longer than ``step_timeout`` seconds,
+    ``None`` for no limit, kills it).
     Unknown names and missing binaries raise :class:`~crm_cosim.errors.FMUError`; failing
-    FMI calls during a run raise :class:`~crm_cosim.errors.PlantError`.
+    FMI calls during a run raise :class:`~crm_cosim.errors.PlantError`, and so do the
+    crash, exit or hang of an isolated FMU.
     """
 
     def __init__(self, path: str | Path, name: str | None = None, *,
                  inputs: Sequence[str] | None = None, outputs: Sequence[str] | None = None,
                  parameters: Mapping[str, Any] | None = None, kind: str | None = None,
                  integrator: str = "cvode", tolerance: float = 1e-10,
-                 integrator_step: float | None = None) -> None:
+                 integrator_step: float | None = None, isolation: str = "none",
+                 step_timeout: float | None = DEFAULT_STEP_TIMEOUT) -> None:
         self.path, self._md = read_fmu(path)
         md = self._md
         self.fmi_version = str(md.fmiVersion)
@@ -112,6 +126,12 @@ class FMUPlant(Plant):
             raise FMUError(f"unknown ME integrator {integrator!r}; use 'cvode' or 'rk4'")
         if integrator_step is not None and not integrator_step > 0:
             raise FMUError(f"integrator_step must be > 0, got {integrator_step}")
+        if isolation not in ("none", "process"):
+            raise FMUError(f"unknown isolation {isolation!r}; use 'none' or 'process'")
+        if step_timeout is not None and not step_timeout > 0:
+            raise FMUError(f"step_timeout must be > 0 seconds (or None), got {step_timeout}")
+        self.isolation = isolation
+        self.step_timeout = step_timeout
         self.integrator = integrator
         self.tolerance = float(tolerance)
         self.integrator_step = integrator_step
@@ -155,17 +175,30 @@ class FMUPlant(Plant):
                             + (f", {integrator}" if self.kind == "ME" else "")
                             + f") from {self.path.name}")
         n_in, n_out = len(self._input_vars), len(self._output_vars)
-        self._in_vr = (ctypes.c_uint32 * n_in)(*[v.valueReference for v in self._input_vars])
-        self._out_vr = (ctypes.c_uint32 * n_out)(*[v.valueReference for v in self._output_vars])
-        self._in_c = (ctypes.c_double * max(n_in, 1))()
-        self._out_c = (ctypes.c_double * max(n_out, 1))()
-        self.inputs = np.ctypeslib.as_array(self._in_c)[:n_in]
-        self.outputs = np.ctypeslib.as_array(self._out_c)[:n_out]
+        self._channel: Any = None
+        if isolation == "process":
+            from crm_cosim.cosim.isolation import WorkerChannel
+
+            self._channel = WorkerChannel(f"plant {self.name!r}", self.path, n_in, n_out,
+                                          step_timeout)
+            self.inputs, self.outputs = self._channel.inputs, self._channel.outputs
+            self.description += ", in a worker process"
+        else:
+            self._in_vr = (ctypes.c_uint32 * n_in)(*[v.valueReference
+                                                     for v in self._input_vars])
+            self._out_vr = (ctypes.c_uint32 * n_out)(*[v.valueReference
+                                                       for v in self._output_vars])
+            self._in_c = (ctypes.c_double * max(n_in, 1))()
+            self._out_c = (ctypes.c_double * max(n_out, 1))()
+            self.inputs = np.ctypeslib.as_array(self._in_c)[:n_in]
+            self.outputs = np.ctypeslib.as_array(self._out_c)[:n_out]
         for i, variable in enumerate(self._input_vars):
             self.inputs[i] = float(variable.start) if variable.start is not None else 0.0
         self._n_in, self._n_out = n_in, n_out
         self._fmu: Any = None
         self._unzip_dir: str | None = None
+        #: where :meth:`initialize` extracts the FMU (``None``: a fresh temporary folder)
+        self.extract_to: str | None = None
         self._log = _LogCollector()
         self._time = 0.0
         self._initialized = False
@@ -209,9 +242,12 @@ class FMUPlant(Plant):
 
         if self._initialized:
             raise PlantError(f"plant {self.name!r} is already initialised")
+        if self._channel is not None:
+            self._initialize_in_worker(t_start)
+            return
         self._unzip_dir = (str(self.path) if self.path.is_dir()
-                           else extract(str(self.path),
-                                        unzipdir=tempfile.mkdtemp(prefix="crm-cosim-fmu-")))
+                           else extract(str(self.path), unzipdir=self.extract_to
+                                        or tempfile.mkdtemp(prefix="crm-cosim-fmu-")))
         try:
             self._load(t_start)
         except (PlantError, FMUError):
@@ -221,6 +257,25 @@ class FMUPlant(Plant):
             self.terminate()
             raise FMUError(f"FMU {self.path.name}: cannot load its binary: {error}") from None
         self._initialized = True
+
+    def _initialize_in_worker(self, t_start: float) -> None:
+        """Start the worker and have it build and initialise the in-process plant (it
+        extracts into a folder made here, so that it goes even when the worker crashes)."""
+        if not self.path.is_dir():
+            self._unzip_dir = tempfile.mkdtemp(prefix="crm-cosim-fmu-")
+        spec = dict(path=str(self.path), name=self.name, inputs=list(self.input_names),
+                    outputs=list(self.output_names), parameters=self.parameters,
+                    kind=self.kind, integrator=self.integrator, tolerance=self.tolerance,
+                    integrator_step=self.integrator_step)
+        self.step = self._channel.step  # shadows the generic method
+        self._initialized = True
+        self._channel.start(spec, self.inputs.tolist(), self._unzip_dir, t_start)
+
+    @property
+    def worker_pid(self) -> int | None:
+        """The process id of an isolated plant's worker (``None`` in-process, or before
+        :meth:`initialize`)."""
+        return self._channel.pid if self._channel is not None else None
 
     def _load(self, t_start: float) -> None:
         md = self._md
@@ -446,7 +501,16 @@ class FMUPlant(Plant):
             self._read_outputs(t + h)
 
     def terminate(self) -> None:
-        """Terminate and free the FMU instance and delete its extracted files."""
+        """Terminate and free the FMU instance and delete its extracted files (an isolated
+        plant: stop its worker, killing it if it does not stop)."""
+        if self._channel is not None:
+            self.__dict__.pop("step", None)
+            self._channel.close()
+            if self._unzip_dir:
+                shutil.rmtree(self._unzip_dir, ignore_errors=True)
+            self._unzip_dir = None
+            self._initialized = False
+            return
         fmu, self._fmu = self._fmu, None
         self.__dict__.pop("step", None)  # the fast step must never outlive the instance
         if fmu is not None and self._worst_status >= _FATAL:
@@ -482,12 +546,18 @@ class FMUPlant(Plant):
 
     def get_state(self) -> Any:
         """Snapshot of the FMU state (needs ``canGetAndSetFMUstate``); free with
-        :meth:`free_state`."""
+        :meth:`free_state`.  Opaque (an isolated plant's is a number its worker knows)."""
+        if self._channel is not None:
+            return self._channel.call("get_state", t=self._channel.time)
         getter = self._fmu.getFMUState if self._fmi3 else self._fmu.getFMUstate
         return self._guard("getFMUstate", self._time, getter)
 
     def set_state(self, state: Any, t: float) -> None:
         """Restore a snapshot taken at time ``t`` (ME integrators are restarted)."""
+        if self._channel is not None:
+            self._channel.call("set_state", state, t, t=t)
+            self._channel.time = t
+            return
         setter = self._fmu.setFMUState if self._fmi3 else self._fmu.setFMUstate
         self._guard("setFMUstate", t, setter, state)
         self._time = t
@@ -499,8 +569,30 @@ class FMUPlant(Plant):
 
     def free_state(self, state: Any) -> None:
         """Release a snapshot from :meth:`get_state`."""
+        if self._channel is not None:
+            self._channel.call("free_state", state, t=self._channel.time)
+            return
         freer = self._fmu.freeFMUState if self._fmi3 else self._fmu.freeFMUstate
         self._guard("freeFMUstate", self._time, freer, state)
+
+    def serialize_state(self, state: Any) -> bytes:
+        """A snapshot from :meth:`get_state` as bytes (needs ``canSerializeFMUstate``):
+        it can be kept, sent elsewhere and restored with :meth:`deserialize_state`."""
+        if self._channel is not None:
+            return self._channel.call("serialize_state", state, t=self._channel.time)
+        serialize = (self._fmu.serializeFMUState if self._fmi3
+                     else self._fmu.serializeFMUstate)
+        return bytes(self._guard("serializeFMUstate", self._time, serialize, state))
+
+    def deserialize_state(self, data: bytes) -> Any:
+        """A snapshot (as from :meth:`get_state`) from the bytes of
+        :meth:`serialize_state`; restore it with :meth:`set_state`, free it with
+        :meth:`free_state`."""
+        if self._channel is not None:
+            return self._channel.call("deserialize_state", bytes(data), t=self._channel.time)
+        deserialize = (self._fmu.deserializeFMUState if self._fmi3
+                       else self._fmu.deSerializeFMUstate)
+        return self._guard("deSerializeFMUstate", self._time, deserialize, bytes(data))
 
     # -- Model Exchange ----------------------------------------------------------------
 
@@ -570,9 +662,10 @@ class FMUPlant(Plant):
                 try:
                     state_event, _, t_reached = self._solver.step(t, t_next)
                 except RuntimeError as error:
+                    cause = self._log.last_error()  # the FMU's reason, when it gave one
                     raise PlantError(f"plant {self.name!r}: CVODE failed between t={t:.6g} "
                                      f"and t={t_next:.6g}: {' '.join(str(error).split())}"
-                                     ) from None
+                                     + (f"; the FMU: {cause}" if cause else "")) from None
                 t_reached = t_next if not state_event else t_reached
                 self._guard("setTime", t_reached, fmu.setTime, t_reached)
             else:

@@ -184,7 +184,10 @@ def build_plants(scenario: Scenario, info: dict[str, dict[str, Any]],
                                parameters={**spec.parameters, **spec.start_values, **images},
                                kind=spec.kind.upper(), integrator=spec.integrator,
                                tolerance=spec.tolerance,
-                               integrator_step=spec.integrator_step))
+                               integrator_step=spec.integrator_step,
+                               isolation=spec.resolved_isolation,
+                               **({"step_timeout": spec.step_timeout}
+                                  if spec.step_timeout is not None else {})))
     return plants
 
 

@@ -142,6 +142,10 @@ class PlantSpec(_Spec):
 
     ``images`` (an FMU plant only) records the image files the FMU writes, see
     :class:`ImagesSpec`.
+
+    ``isolation`` runs the FMU in the run's process (``"none"``) or in a worker process of
+    its own (``"process"``), where a crash, an ``exit()`` or a hang of the FMU fails the
+    run with one line instead of ending it; see :attr:`resolved_isolation` for the default.
     """
 
     name: str = Field(pattern=r"^[A-Za-z_][A-Za-z0-9_\-]*$", description=(
@@ -179,6 +183,14 @@ class PlantSpec(_Spec):
     start_values: dict[str, Scalar] = Field({}, description=(
         "Name -> start value, set before initialisation; each must be settable in the "
         "modelDescription."))
+    isolation: Literal["none", "process"] | None = Field(None, description=(
+        'Where the FMU runs: "none" (in the run\'s process) or "process" (in a worker '
+        "process: a crash, exit() or hang of the FMU fails the run with one line and a "
+        'finished log). Default: "process" for an FMU file and the plate, "none" for the '
+        "Lorenz FMU (its step takes microseconds; a worker triples that)."))
+    step_timeout: PositiveFloat | None = Field(None, description=(
+        'Only with isolation = "process": seconds one step may take before the worker is '
+        "killed and the run fails as hung (default 300)."))
     images: ImagesSpec | None = Field(None, description=(
         "Record the image files the FMU writes (FMU plants only; FMI 2.0 has no binary "
         "variables): the runner passes a fresh directory in the string parameter, logs every "
@@ -206,7 +218,8 @@ class PlantSpec(_Spec):
 
         if self.replay is not None:
             given = changed("fmi_version", "kind", "integrator", "tolerance", "integrator_step",
-                            "parameters", "start_values", "images")
+                            "parameters", "start_values", "images", "isolation",
+                            "step_timeout")
             if given:
                 raise ValueError(f"{', '.join(given)} only apply to an FMU plant, not to "
                                  "'replay'")
@@ -216,11 +229,26 @@ class PlantSpec(_Spec):
         if self.kind == "cs" and given:
             raise ValueError(f"{', '.join(given)} only apply to kind = \"me\" (a "
                              "Co-Simulation FMU integrates itself)")
+        if self.step_timeout is not None and self.replay is None \
+                and self.resolved_isolation != "process":
+            raise ValueError("'step_timeout' only applies to isolation = \"process\"")
         if self.images is not None and self.images.parameter in {**self.parameters,
                                                                   **self.start_values}:
             raise ValueError(f"{self.images.parameter!r} is set by 'images' (the runner "
                              "passes the image directory): remove it from the parameters")
         return self
+
+    @property
+    def resolved_isolation(self) -> str:
+        """``isolation``, or its default: the built-in FMU's own (``"none"`` for lorenz,
+        ``"process"`` for plate), ``"process"`` for an FMU file (code nobody here has seen)."""
+        if self.isolation is not None:
+            return self.isolation
+        if self.fmu in built_in_plants():
+            from crm_cosim import builtin
+
+            return builtin.get_fmu_spec(self.fmu).isolation
+        return "process"
 
     @property
     def image_topic(self) -> str | None:

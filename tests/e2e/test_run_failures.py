@@ -50,11 +50,14 @@ def test_fmu_failing_mid_run_exits_1_with_a_finished_log(case: str, crashy_dir: 
 
 def test_a_crash_in_the_first_steps_leaves_a_log_that_names_the_run(crashy_dir: Path,
                                                                       tmp_path: Path) -> None:
-    """The FMU aborts the whole process at t = 0.5 (step 0.001: 500 steps, far less than a
-    chunk): the header, the schemas, the channels and /run/config are on disk already."""
+    """The FMU, loaded into the run's process (``isolation = "none"``), aborts it at
+    t = 0.5 (step 0.001: 500 steps, far less than a chunk): the header, the schemas, the
+    channels and /run/config are on disk already.  (Isolated, the default for an FMU file,
+    the run ends in one line instead: tests/e2e/test_isolation.py.)"""
     log = tmp_path / "aborted.mcap"
     result = cli("run", "crashy.toml", "--quiet", "--log", log,
-                 *sets("step_size=0.001", "plants.lag.parameters.mode=5",
+                 *sets("step_size=0.001", "plants.lag.isolation=none",
+                       "plants.lag.parameters.mode=5",
                        "plants.lag.parameters.fail_at=0.5"), cwd=crashy_dir)
     assert result.returncode == -signal.SIGABRT, (result.returncode, result.stderr)
     assert log.stat().st_size > 0
@@ -62,6 +65,7 @@ def test_a_crash_in_the_first_steps_leaves_a_log_that_names_the_run(crashy_dir: 
     assert recovered.truncated and recovered.status == "truncated"
     assert recovered.config["scenario"]["name"] == "crashy"
     assert recovered.config["scenario"]["plants"][0]["parameters"]["mode"] == 5
+    assert recovered.config["scenario"]["plants"][0]["isolation"] == "none"
     assert recovered.plants["lag"].t.tolist() == [0.0]  # the initial state
     replay = cli("replay", log)
     no_traceback(replay.stdout, replay.stderr)
