@@ -32,6 +32,7 @@ from __future__ import annotations
 import atexit
 import ctypes
 import math
+import os
 import shutil
 import tempfile
 from collections.abc import Mapping, Sequence
@@ -362,11 +363,17 @@ class FMUPlant(Plant):
 
     def _open(self, fmu_class: Any, common: dict[str, Any]) -> Any:
         """Load the FMU's shared library (FMPy raises a plain Exception when it cannot)."""
+        work_dir = os.getcwd()
         try:
             return fmu_class(**common)
         except Exception as error:
             raise FMUError(f"FMU {self.path}: cannot load its binary: "
                            f"{' '.join(str(error).split())}") from None
+        finally:
+            # FMPy changes into the binary's folder to load it and, when loading fails,
+            # stays there (a folder deleted next): relative paths, and every process
+            # started later (a plant's worker), would then start from nowhere
+            os.chdir(work_dir)
 
     def _parameter_call(self, key: str, value: Any, label: str) -> tuple[str, list[Any]]:
         """The FMPy setter and converted value for parameter/start value ``key``."""

@@ -150,6 +150,7 @@ class WorkerChannel:
         self._seq, self._times, self.inputs, self.outputs = map_shared_block(
             self._block, n_in, n_out)
         self._process: subprocess.Popen[bytes] | None = None
+        self._pid: int | None = None
         self._stderr: Any = None
         self._to_worker = self._from_worker = -1
         self._poller: Any = None
@@ -163,8 +164,9 @@ class WorkerChannel:
 
     @property
     def pid(self) -> int | None:
-        """The worker's process id (``None`` before :meth:`start`)."""
-        return self._process.pid if self._process is not None else None
+        """The process id of the worker (the last one, also after it ended; ``None``
+        before :meth:`start`)."""
+        return self._pid
 
     def start(self, spec: dict[str, Any], inputs: list[float], extract_to: str | None,
               t_start: float) -> None:
@@ -195,6 +197,7 @@ class WorkerChannel:
                 os.close(fd)
             raise PlantError(f"{self.label}: cannot start its worker process: "
                              f"{error.strerror or error}") from None
+        self._pid = self._process.pid
         os.close(request_read)
         os.close(reply_write)
         self._to_worker, self._from_worker = request_write, reply_read
@@ -205,11 +208,12 @@ class WorkerChannel:
     def close(self) -> None:
         """Stop the worker: ask it to terminate its FMU and quit, kill it when it does not
         (or when a request is still out), reap it, release the channel.  Idempotent."""
-        process, self._process = self._process, None
+        process = self._process
         if process is not None:
             if process.poll() is None and not self._busy:
                 with contextlib.suppress(OSError, PlantError):
                     self.call("terminate", t=self.time, timeout=_QUIT_GRACE)  # then it quits
+            self._process = None
             try:
                 process.wait(timeout=_QUIT_GRACE if not self._busy else 0.0)
             except subprocess.TimeoutExpired:
@@ -240,7 +244,10 @@ class WorkerChannel:
         count = self._count
         seq[0] = count
         self._busy = True
-        os.write(self._to_worker, STEP)
+        try:
+            os.write(self._to_worker, STEP)
+        except OSError:  # the worker is gone (killed between steps)
+            raise self._death(t) from None
         deadline = time.perf_counter() + SPIN_SECONDS
         while seq[1] != count and time.perf_counter() < deadline:
             pass
@@ -262,7 +269,10 @@ class WorkerChannel:
         self._count += 1
         self._seq[0] = self._count
         self._busy = True
-        write_frame(self._to_worker, CALL, (name, args))
+        try:
+            write_frame(self._to_worker, CALL, (name, args))
+        except OSError:
+            raise self._death(t) from None
         self._wait(t, self.step_timeout if timeout == -1.0 else timeout)
         return self._answer(os.read(self._from_worker, 1), t)
 

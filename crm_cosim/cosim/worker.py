@@ -10,12 +10,14 @@ memory at exit, see :mod:`crm_cosim.cosim.pythonfmu`), and its FMU was terminate
 from __future__ import annotations
 
 import argparse
+import contextlib
 import ctypes
 import mmap
 import os
 import signal
 import sys
 import time
+import traceback
 from typing import Any
 
 from crm_cosim.cosim.isolation import (
@@ -149,7 +151,6 @@ def serve(request_fd: int, reply_fd: int, block_fd: int, n_in: int, n_out: int) 
         write_frame(reply_fd, RESULT, result)
         if name == "terminate":
             break
-    block.close()
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -170,9 +171,13 @@ def main(argv: list[str] | None = None) -> None:
     try:
         serve(request_fd, reply_fd, block_fd, n_in, n_out)
     except BrokenPipeError:  # the parent went away mid-answer
-        status = 0
-    sys.stdout.flush()
-    sys.stderr.flush()
+        pass
+    except BaseException:  # a bug here: its traceback is the parent's error line's tail
+        traceback.print_exc()
+        status = 1
+    with contextlib.suppress(Exception):
+        sys.stdout.flush()
+        sys.stderr.flush()
     os._exit(status)
 
 
