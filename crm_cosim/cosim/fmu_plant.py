@@ -180,8 +180,7 @@ class FMUPlant(Plant):
         if isolation == "process":
             from crm_cosim.cosim.isolation import WorkerChannel
 
-            self._channel = WorkerChannel(f"plant {self.name!r}", self.path, n_in, n_out,
-                                          step_timeout)
+            self._channel = WorkerChannel(self.name, self.path, n_in, n_out, step_timeout)
             self.inputs, self.outputs = self._channel.inputs, self._channel.outputs
             self.description += ", in a worker process"
         else:
@@ -264,7 +263,7 @@ class FMUPlant(Plant):
         extracts into a folder made here, so that it goes even when the worker crashes)."""
         if not self.path.is_dir():
             self._unzip_dir = tempfile.mkdtemp(prefix="crm-cosim-fmu-")
-        spec = dict(path=str(self.path), name=self.name, inputs=list(self.input_names),
+        spec = dict(path=str(self.path.resolve()), name=self.name, inputs=list(self.input_names),
                     outputs=list(self.output_names), parameters=self.parameters,
                     kind=self.kind, integrator=self.integrator, tolerance=self.tolerance,
                     integrator_step=self.integrator_step)

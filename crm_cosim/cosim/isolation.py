@@ -128,15 +128,16 @@ class WorkerChannel:
     """The main process's end of a plant worker: starts it, steps it, stops it.
 
     ``inputs`` and ``outputs`` are views on the shared block, allocated at construction
-    (the orchestrator binds to them before the worker exists).  ``label`` is how error
-    lines name the plant (``"plant 'solver'"``); ``fmu`` only names the worker in the
+    (the orchestrator binds to them before the worker exists).  ``plant`` names the plant
+    in error lines (``plant 'solver' crashed ...``) and, with ``fmu``, the worker in the
     process list.
     """
 
-    def __init__(self, label: str, fmu: Path, n_in: int, n_out: int,
+    def __init__(self, plant: str, fmu: Path, n_in: int, n_out: int,
                  step_timeout: float | None = None) -> None:
-        self.label = label
-        self.fmu = fmu
+        self.plant = plant
+        self.label = f"plant {plant!r}"
+        self.fmu = Path(fmu).resolve()
         self.step_timeout = step_timeout
         size = shared_block_size(n_in, n_out)
         if hasattr(os, "memfd_create"):
@@ -184,7 +185,7 @@ class WorkerChannel:
         env["PYTHONPATH"] = os.pathsep.join(
             [package_root, *filter(None, [env.get("PYTHONPATH")])])
         command = [sys.executable, "-m", "crm_cosim.cosim.worker",
-                   "--plant", self.label, "--fmu", str(self.fmu), "--parent", str(os.getpid()),
+                   "--plant", self.plant, "--fmu", str(self.fmu), "--parent", str(os.getpid()),
                    "--fds", f"{request_read},{reply_write},{self._block_fd}",
                    "--size", f"{len(self.inputs)},{len(self.outputs)}"]
         try:
