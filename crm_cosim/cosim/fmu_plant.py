@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import atexit
 import ctypes
+import itertools
 import math
 import os
 import shutil
@@ -81,6 +82,45 @@ class _LogCollector:
             if message.startswith(("[error", "[fatal", "[discard")):
                 return message
         return self.messages[-1] if self.messages else ""
+
+
+#: the log collector of each live FMI 2 instance, by the ``componentEnvironment`` it got
+_COLLECTORS: dict[int, _LogCollector] = {}
+_collector_keys = itertools.count(1)
+_FMI2_LOGGER: Any = None
+
+
+def _register_collector(collector: _LogCollector) -> int:
+    key = next(_collector_keys)
+    _COLLECTORS[key] = collector
+    return key
+
+
+def _fmi2_logger() -> Any:
+    """The one FMI 2 logger of this process, which hands each message to its instance's
+    collector (by ``componentEnvironment``).
+
+    FMPy's printf proxy (``fmpy.logging.addLoggerProxy``) keeps a single *process-wide*
+    pointer to the Python logger it formats for, replaced by every call.  With one logger
+    per plant, every FMU's messages went to the plant instantiated last, and once that
+    plant was garbage collected the pointer dangled: the next message of any FMU in the
+    process (FMPy's default callbacks included) jumped into freed memory.  One logger that
+    lives as long as the process, dispatching by environment, is right for every plant;
+    messages of instances that are not ours go to FMPy's default printer, as before."""
+    global _FMI2_LOGGER
+    if _FMI2_LOGGER is None:
+        from fmpy.fmi2 import fmi2CallbackLoggerTYPE, printLogMessage
+
+        def dispatch(env: Any, instance: bytes, status: int, category: bytes,
+                     message: bytes) -> None:
+            collector = _COLLECTORS.get(env) if env else None
+            if collector is not None:
+                collector.add(status, category, message)
+            else:
+                printLogMessage(env, instance, status, category, message)
+
+        _FMI2_LOGGER = fmi2CallbackLoggerTYPE(dispatch)
+    return _FMI2_LOGGER
 
 
 class FMUPlant(Plant):
@@ -303,19 +343,16 @@ class FMUPlant(Plant):
                 fmi2CallbackAllocateMemoryTYPE,
                 fmi2CallbackFreeMemoryTYPE,
                 fmi2CallbackFunctions,
-                fmi2CallbackLoggerTYPE,
             )
             from fmpy.fmi2 import calloc as fmi_calloc
             from fmpy.fmi2 import free as fmi_free
 
-            def log2(env: Any, instance: bytes, status: int, category: bytes,
-                     message: bytes) -> None:
-                collector.add(status, category, message)
-
             callbacks = fmi2CallbackFunctions()
-            callbacks.logger = fmi2CallbackLoggerTYPE(log2)
+            callbacks.logger = _fmi2_logger()
             callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmi_calloc)
             callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmi_free)
+            self._log_key = _register_collector(collector)
+            callbacks.componentEnvironment = self._log_key
             try:
                 from fmpy.logging import addLoggerProxy
 
@@ -541,6 +578,8 @@ class FMUPlant(Plant):
                 fmu.freeLibrary()
             except Exception:
                 pass
+        if fmu is not None and self._worst_status < _FATAL:
+            _COLLECTORS.pop(getattr(self, "_log_key", None), None)
         if self._unzip_dir and not self.path.is_dir():
             if self._from_pythonfmu:
                 forget_python_imports(self._unzip_dir)  # its files go now: see the function

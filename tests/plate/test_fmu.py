@@ -157,3 +157,61 @@ def test_the_structure_parameters_reach_the_solver(plate_fmu):
         tips[structure] = (result["tip_dy"][-1], result["tip_angle"][-1])
     assert tips["flexible"][0] > 0.05 and tips["flexible"][1] > 3.0  # c, degrees
     assert tips["rigid"] == (0.0, 0.0)
+
+
+def test_an_isolated_plate_keeps_pythonfmu_out_of_the_host(plate_fmu, tmp_path):
+    """``isolation = "process"`` (the plate's default in a scenario): the steps give the
+    in-process values exactly and the images arrive, while the host never maps the FMU's
+    library nor imports pythonfmu, so PythonFMU's exit handlers cannot touch its heap;
+    and a failed initialisation (which crashes the host in-process under PythonFMU 0.6.5)
+    is one error line, with the host alive. A fresh interpreter, as above."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    images = tmp_path / "images"
+    images.mkdir()
+    script = f"""
+import sys
+from pathlib import Path
+from crm_cosim.cosim.fmu_plant import FMUPlant
+from crm_cosim.errors import CrmCosimError
+parameters = {{**{COARSE!r}, "snapshot_interval": 0.1, "snapshot_dir": {str(images)!r}}}
+plant = FMUPlant({str(plate_fmu)!r}, name="plate", parameters=parameters,
+                 isolation="process")
+plant.initialize(0.0)
+rows = []
+for k in range(4):
+    plant.step(k * 0.05, 0.05)
+    rows.append(plant.outputs.tolist())
+plant.terminate()
+maps = Path("/proc/self/maps").read_text()
+assert "plate.so" not in maps and "pythonfmu" not in sys.modules
+bad = FMUPlant({str(plate_fmu)!r}, name="plate", parameters={{**{COARSE!r}, "Re": -5.0}},
+               isolation="process")
+try:
+    bad.initialize(0.0)
+except CrmCosimError as error:
+    assert "plant 'plate'" in str(error) or "FMU" in str(error), error
+    print("refused:", error.one_line())
+else:
+    raise AssertionError("a negative Re was accepted")
+print("rows:", rows)
+"""
+    root = Path(__file__).resolve().parents[2]
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                            cwd=root, env={**os.environ, "PYTHONPATH": str(root)}, timeout=600)
+    assert result.returncode == 0, result.stderr[-2000:]
+    lines = result.stdout.splitlines()
+    refused = next(line for line in lines if line.startswith("refused:"))
+    assert "Re must be positive" in refused, refused
+    isolated = eval(next(line for line in lines if line.startswith("rows:"))[6:])  # noqa: S307
+    assert sorted(p.name for p in images.iterdir())  # the worker wrote the images
+    # the same four steps in this process, through FMPy alone
+    reference = simulate_fmu(str(plate_fmu), stop_time=0.2, step_size=0.05,
+                             output_interval=0.05, start_values=COARSE)
+    names = [v.name for v in read_model_description(str(plate_fmu)).modelVariables
+             if v.causality == "output"]
+    expected = [[float(reference[name][k]) for name in names] for k in range(1, 5)]
+    np.testing.assert_array_equal(np.array(isolated), np.array(expected))
