@@ -54,8 +54,13 @@ _SEQ_BYTES, _TIME_BYTES = 16, 16
 
 #: how long each side spins before it blocks (seconds); 0 on a single CPU, where spinning
 #: only delays the other side
-SPIN_SECONDS = 50e-6 if len(os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity")
-                            else range(os.cpu_count() or 1)) > 1 else 0.0
+def _usable_cpus() -> int:
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
+SPIN_SECONDS = 50e-6 if _usable_cpus() > 1 else 0.0
 
 #: how long a worker may take to finish after it was asked to quit
 _QUIT_GRACE = 10.0
@@ -274,17 +279,18 @@ class WorkerChannel:
             write_frame(self._to_worker, CALL, (name, args))
         except OSError:
             raise self._death(t) from None
-        self._wait(t, self.step_timeout if timeout == -1.0 else timeout)
+        self._wait(t, self.step_timeout if timeout == -1.0 else timeout, f"'{name}'")
         return self._answer(os.read(self._from_worker, 1), t)
 
-    def _wait(self, t: float, timeout: float | None) -> None:
-        """Block until the reply is readable (or the worker is gone), at most ``timeout``."""
+    def _wait(self, t: float, timeout: float | None, doing: str = "its step") -> None:
+        """Block until the reply is readable (or the worker is gone), at most ``timeout``
+        seconds; then kill the worker as hung in ``doing``."""
         if timeout is None:
             ready = self._poller.poll()
         else:
             ready = self._poller.poll(max(0, int(timeout * 1000)))
         if not ready:
-            self._killed_for = (f"did not finish its step at t={t:.6g} within "
+            self._killed_for = (f"did not finish {doing} at t={t:.6g} within "
                                 f"{timeout:g} s (step_timeout)")
             self._process.kill()
             self._process.wait()

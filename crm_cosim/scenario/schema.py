@@ -229,6 +229,9 @@ class PlantSpec(_Spec):
         if self.kind == "cs" and given:
             raise ValueError(f"{', '.join(given)} only apply to kind = \"me\" (a "
                              "Co-Simulation FMU integrates itself)")
+        if self.replay is None and self.isolation is None:
+            # the resolved value, so that the log's /run/config says where the FMU ran
+            object.__setattr__(self, "isolation", self.resolved_isolation)
         if self.step_timeout is not None and self.replay is None \
                 and self.resolved_isolation != "process":
             raise ValueError("'step_timeout' only applies to isolation = \"process\"")

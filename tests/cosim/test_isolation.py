@@ -241,3 +241,23 @@ def test_a_finished_run_stops_its_worker(lorenz_fmi2):
     assert leftovers() <= before
     with pytest.raises(PlantError, match="has no worker"):
         plant.get_state()
+
+
+def test_connected_isolated_plants_equal_connected_in_process_ones(lorenz_fmi2):
+    """Two Lorenz FMUs, A.x driving B.u, each in its own worker: the same steps as the
+    in-process pair (connections write straight into the shared block)."""
+    rows = {}
+    for isolation in ("none", "process"):
+        plants = [FMUPlant(lorenz_fmi2, name, isolation=isolation) for name in "AB"]
+        recorder = RecordingObserver()
+        with Orchestrator(plants, 0.01, connections={"A.x": "B.u"},
+                          observers=[recorder]) as orchestrator:
+            orchestrator.run_phase("p", 0.5)
+        rows[isolation] = (recorder.array("A"), recorder.array("B"))
+        if isolation == "process":
+            assert len({p.worker_pid for p in plants}) == 2
+            for plant in plants:
+                assert_reaped(plant.worker_pid)
+    for isolated, local in zip(rows["process"], rows["none"], strict=True):
+        np.testing.assert_array_equal(isolated, local)
+    assert np.abs(rows["process"][1][:, 1]).max() > 1.0  # B's input is A's x

@@ -112,6 +112,7 @@ def test_an_fmu_that_kills_its_process_fails_the_run_in_one_line(fault, kind, fo
     assert error["name"] == "solver" and error["details"]["call"] == "worker"
     recovered = read_log(log)
     assert recovered.status == "failed" and not recovered.truncated
+    assert recovered.config["scenario"]["plants"][0]["isolation"] == "process"  # the default
     assert recovered.plants["solver"].t[-1] == pytest.approx(0.49)  # every step before it
     check_replay(log)
     assert workers_of(folder) == []
@@ -188,3 +189,30 @@ def test_a_killed_run_takes_its_worker_with_it(folder, tmp_path):
     assert shared_memory() <= shm
     assert read_log(log).truncated  # what was written stays readable
     check_replay(log)
+
+
+def test_the_defaults_and_the_keys(folder, tmp_path):
+    """An FMU file and the plate default to a worker, the Lorenz FMU to the run's process;
+    the resolved value is what the scenario (and so /run/config) holds."""
+    from crm_cosim.errors import ScenarioError
+    from crm_cosim.scenario import load_scenario
+
+    def isolation(*overrides: str) -> str | None:
+        scenario = load_scenario(folder / "misbehaving.toml", overrides=list(overrides))
+        return scenario.plants[0].isolation
+
+    assert isolation() == "process"
+    assert isolation("plants.solver.isolation=none") == "none"
+    lorenz = load_scenario(Path(__file__).resolve().parents[2] / "scenarios"
+                           / "lorenz_fixed_point.toml")
+    assert lorenz.plants[0].isolation == "none"
+    plate = load_scenario(Path(__file__).resolve().parents[2] / "scenarios"
+                          / "plate_high_lift.toml")
+    assert plate.plants[0].isolation == "process"
+    with pytest.raises(ScenarioError, match="step_timeout.*only applies to isolation"):
+        isolation("plants.solver.isolation=none", "plants.solver.step_timeout=5")
+    with pytest.raises(ScenarioError, match="isolation"):
+        isolation("plants.solver.isolation=thread")
+    result = cli("validate", "misbehaving.toml", *sets("plants.solver.step_timeout=0"),
+                 cwd=folder)
+    check_one_line(result.returncode, result.stdout, result.stderr, 2, "step_timeout")
