@@ -58,8 +58,37 @@ def _build_parser() -> argparse.ArgumentParser:
                     "binary for this platform, the variables). Nothing is run or written.")
     _scenario_arguments(validate)
 
+    sweep = sub.add_parser(
+        "sweep", help="run a scenario many times, varying keys, on a Dask cluster",
+        description="Run a sweep file: a base scenario and the values to vary (grid, zip, "
+                    "seeded random samples). Every run is an ordinary run with its own MCAP "
+                    "log; the sweep writes one results table (Parquet and CSV) and its "
+                    "figures. Runs on a local Dask cluster unless --scheduler is given.")
+    sweep.add_argument("sweep", help="sweep TOML file (see scenarios/sweeps/)")
+    sweep.add_argument("--out", metavar="DIR",
+                       help="the sweep's folder: logs/, results.parquet, results.csv, "
+                            "figures/ (default: logs/sweeps/<name>)")
+    sweep.add_argument("--scheduler", metavar="ADDRESS",
+                       help="an existing Dask scheduler, tcp://HOST:PORT or tls://HOST:PORT "
+                            "(default: a local cluster on 127.0.0.1)")
+    sweep.add_argument("--scheduler-file", metavar="FILE",
+                       help="the scheduler file of an existing Dask cluster")
+    sweep.add_argument("--workers", type=int, metavar="N",
+                       help="worker processes of the local cluster (default: one per CPU, "
+                            "at most one per run)")
+    sweep.add_argument("--resume", action="store_true",
+                       help="skip every run whose completed log for the same resolved "
+                            "scenario is already in the folder")
+    sweep.add_argument("--shared-logs", action="store_true",
+                       help="the workers write the logs into the folder themselves (it must "
+                            "be one they all see); default: logs come back to this machine")
+    sweep.add_argument("--tls-ca-file", metavar="FILE", help="CA certificate for tls://")
+    sweep.add_argument("--tls-cert", metavar="FILE", help="client certificate for tls://")
+    sweep.add_argument("--tls-key", metavar="FILE", help="client key for tls://")
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
+
     replay = sub.add_parser("replay", help="summarise, analyse, refit and plot a recorded run")
-    replay.add_argument("log", help="MCAP log of a run")
+    replay.add_argument("log", help="MCAP log of a run, or a sweep's folder or table")
     replay.add_argument("--refit", action="store_true",
                         help="fit the model again from the logged training samples")
     replay.add_argument("--plots", metavar="DIR", help="write PNG figures into DIR")
@@ -92,7 +121,8 @@ def _dispatch(args: argparse.Namespace) -> int:
             return commands.fmu_build_command(args.names, force=args.force)
         return commands.fmu_info_command(args.fmu)
     return {"replay": commands.replay_command, "validate": commands.validate_command,
-            "run": commands.run_command, "schema": commands.schema_command}[args.command](args)
+            "run": commands.run_command, "schema": commands.schema_command,
+            "sweep": commands.sweep_command}[args.command](args)
 
 
 def _silence_stdout() -> None:

@@ -1,5 +1,5 @@
-"""The CLI's commands (``validate``, ``run``, ``replay``, ``fmu build``, ``fmu info``,
-``schema``):
+"""The CLI's commands (``validate``, ``run``, ``sweep``, ``replay``, ``fmu build``,
+``fmu info``, ``schema``):
 arguments in, a summary printed, an exit code out; the work itself is the runner's and the
 built-in registry's."""
 
@@ -63,9 +63,62 @@ def run_command(args: Any) -> int:
     return 0
 
 
+def sweep_command(args: Any) -> int:
+    """``crm-cosim sweep <file>``: run every run of a sweep, write its table and figures;
+    exit 1 when a run failed (the table says which), 130 on Ctrl-C."""
+    from crm_cosim.errors import CrmCosimError
+    from crm_cosim.sweep.engine import interrupted_error, run_sweep
+    from crm_cosim.sweep.spec import load_sweep
+
+    spec = load_sweep(args.sweep)
+    security = None
+    if args.tls_ca_file or args.tls_cert or args.tls_key:
+        from distributed.security import Security
+
+        missing = [o for o, v in (("--tls-ca-file", args.tls_ca_file),
+                                  ("--tls-cert", args.tls_cert), ("--tls-key", args.tls_key))
+                   if not v]
+        if missing:
+            raise UsageError(f"TLS needs --tls-ca-file, --tls-cert and --tls-key; missing: "
+                             f"{', '.join(missing)}")
+        security = Security(tls_ca_file=args.tls_ca_file, tls_client_cert=args.tls_cert,
+                            tls_client_key=args.tls_key, require_encryption=True)
+    if args.scheduler and args.scheduler_file:
+        raise UsageError("give --scheduler or --scheduler-file, not both")
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers must be at least 1, got {args.workers}")
+    out = Path(args.out) if args.out else Path("logs") / "sweeps" / spec.name
+    outcome = run_sweep(spec, out, scheduler=args.scheduler,
+                        scheduler_file=args.scheduler_file, security=security,
+                        workers=args.workers, resume=args.resume,
+                        shared_logs=args.shared_logs, progress=not args.quiet)
+    if outcome.interrupted:
+        ignore_further_interrupts()  # stopping already: print what was done undisturbed
+    done = [row for row in outcome.rows if row["status"] == "completed"]
+    print(f"sweep {spec.name}: {len(done)} of {len(outcome.rows)} runs completed")
+    print(f"table: {outcome.table} and {outcome.csv}")
+    for figure in outcome.figures:
+        print(f"figure: {figure}")
+    if outcome.interrupted:
+        raise interrupted_error(outcome)
+    failed = outcome.failed
+    if failed:
+        first = failed[0]
+        raise CrmCosimError(f"sweep {spec.name}: {len(failed)} of {len(outcome.rows)} runs "
+                            f"failed (the first, run {first['index']}: {first['error']}); "
+                            f"see {outcome.csv}")
+    return 0
+
+
 def replay_command(args: Any) -> int:
     """``crm-cosim replay``: print the summary and analysis; refit, plots, CSV and image
-    export."""
+    export.  A sweep's folder or table: its runs, one line each."""
+    target = Path(args.log)
+    if target.is_dir() or target.suffix in (".parquet", ".csv"):
+        from crm_cosim.sweep.table import describe_sweep, read_sweep
+
+        print(describe_sweep(read_sweep(target)))
+        return 0
     export_images_to = getattr(args, "export_images", None)
     for option, folder in (("--plots", args.plots), ("--export-csv", args.export_csv),
                            ("--export-images", export_images_to)):

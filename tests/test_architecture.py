@@ -7,7 +7,7 @@ Layers, lowest first: ``errors``, ``timegrid`` (the one step-grid rule, usable b
 only by protocol, never the model); ``recording`` (an observer: ``cosim.protocols``);
 ``builtin`` (the registry and the plate solver); ``reference`` (the paper's Lorenz data);
 ``scenario`` (uses ``cosim.fmi``, ``cosim.naming`` and the registry only); ``runner``;
-``commands``; ``cli``.
+``sweep`` (many runs on Dask); ``commands``; ``cli``.
 """
 
 from __future__ import annotations
@@ -31,8 +31,9 @@ ALLOWED = {
     "scenario": {"errors", "cosim.fmi", "cosim.naming", "builtin"},
     "runner": {"errors", "interrupts", "model", "control", "cosim", "recording", "builtin",
                "reference", "scenario"},
+    "sweep": {"errors", "interrupts", "scenario", "runner", "recording"},
     "commands": {"errors", "interrupts", "model", "cosim", "builtin", "scenario", "runner",
-                 "recording"},
+                 "recording", "sweep"},
     "cli": {"errors", "interrupts", "commands"},
     "__main__": {"cli"},
     "__init__": set(),

@@ -168,7 +168,7 @@ def parse_override(text: str) -> tuple[list[str], Any]:
         raise ScenarioError(f"--set {text!r}: expected KEY=VALUE (e.g. model.n_clusters=8)")
     key, raw = text.split("=", 1)
     key = key.strip()
-    parts = [p for p in re.split(r"\.|\[|\]", key) if p]
+    parts = split_key(key)
     if not parts:
         raise ScenarioError(f"--set {text!r}: empty key")
     try:
@@ -180,6 +180,11 @@ def parse_override(text: str) -> tuple[list[str], Any]:
                                 ) from None
         value = raw.strip()
     return parts, value
+
+
+def split_key(key: str) -> list[str]:
+    """``"a.b[0].c"`` → ``["a", "b", "0", "c"]`` (the key path of ``--set``)."""
+    return [p for p in re.split(r"\.|\[|\]", key.strip()) if p]
 
 
 def apply_override(data: dict[str, Any], parts: list[str], value: Any, text: str) -> None:
@@ -226,9 +231,14 @@ def _list_index(items: list[Any], part: str) -> int | None:
 
 
 def load_scenario(path: str | Path, overrides: Sequence[str] = (),
-                  check_fmus: bool = True) -> Scenario:
+                  check_fmus: bool = True,
+                  assignments: Sequence[tuple[str, Any]] = ()) -> Scenario:
     """Read, override, validate a scenario file; with ``check_fmus`` also check that every
-    FMU exists and that every variable named exists in its modelDescription."""
+    FMU exists and that every variable named exists in its modelDescription.
+
+    ``overrides`` are ``--set`` texts (``"KEY=VALUE"``, the value TOML); ``assignments``
+    are (dotted key, value) pairs applied after them, the values already parsed (a sweep's).
+    """
     path = Path(path)
     file = str(path)
     try:
@@ -244,6 +254,8 @@ def load_scenario(path: str | Path, overrides: Sequence[str] = (),
     for item in overrides:
         parts, value = parse_override(item)
         apply_override(data, parts, value, item)
+    for key, value in assignments:
+        apply_override(data, split_key(key), value, f"{key}={value!r}")
     data.setdefault("name", path.stem)
     if "source" in data:
         raise ScenarioError(f"{file}: unknown key 'source'")
