@@ -1,0 +1,175 @@
+"""Sweeps on a real Dask engine: a LocalCluster, and a scheduler with two workers started
+as their own processes; a run that fails and a run that kills its worker; Ctrl-C and
+--resume; the table, the logs, read_sweep and replay."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+from mcap.reader import make_reader
+
+from crm_cosim.recording import read_log
+from crm_cosim.sweep import read_sweep
+from tests.e2e.conftest import check_one_line, cli, no_traceback, popen
+from tests.sweep.conftest import sweep_file
+
+TWO_RUNS = '''
+[zip]
+"phases.train.duration" = [2.0, 3.0]
+
+[[figures]]
+x = "phases.train.duration"
+y = ["models.model.test.test.nrmse", "wall_time"]
+'''
+
+
+def config_of(log: str) -> dict:
+    with open(log, "rb") as stream:
+        for _, _, message in make_reader(stream).iter_messages(topics=["/run/config"]):
+            return json.loads(message.data)
+    raise AssertionError("no /run/config")
+
+
+def test_a_sweep_on_a_local_cluster(tmp_path):
+    path = sweep_file(tmp_path, "local", TWO_RUNS)
+    out = tmp_path / "out"
+    result = cli("sweep", path, "--out", out, "--workers", "2", timeout=300)
+    no_traceback(result.stdout, result.stderr)
+    assert result.returncode == 0, result.stderr
+    assert result.stderr == ""  # no progress bar off a terminal, no Dask chatter
+    assert "sweep local: 2 of 2 runs completed" in result.stdout
+    table = read_sweep(out)
+    assert list(table["status"]) == ["completed", "completed"]
+    assert list(table["set.phases.train.duration"]) == [2.0, 3.0]
+    assert (table["models.model.test.test.nrmse"] < 0.1).all()
+    assert (table["models.model.K"] == 6).all()  # the sweep's fixed "set"
+    assert (table["wall_time"] > 0).all() and (table["tries"] == 1).all()
+    csv = pd.read_csv(out / "results.csv")
+    assert list(csv.columns) == list(table.columns)
+    pd.testing.assert_series_equal(csv["models.model.test.test.nrmse"],
+                                   table["models.model.test.test.nrmse"])
+    for row in table.itertuples():
+        log = read_log(row.log)  # each run is an ordinary run with its own log
+        assert log.status == "completed" and not log.truncated
+        train = next(p for p in config_of(row.log)["scenario"]["phases"]
+                     if p["name"] == "train")
+        assert train["duration"] == getattr(row, "_" + str(list(table.columns).index(
+            "set.phases.train.duration") + 1))
+    assert (out / "figures" / "local-0.png").stat().st_size > 1000
+    replay = cli("replay", out)
+    assert replay.returncode == 0, replay.stderr
+    assert replay.stdout.splitlines()[0] == "sweep: 2 runs: 2 completed"
+    assert "run 1: phases.train.duration=3.0: completed" in replay.stdout
+
+
+def test_failed_runs_and_a_dead_worker_are_rows_and_the_rest_completes(tmp_path,
+                                                                        misbehaving_folder):
+    """Run 1 calls exit(3) inside the Dask worker itself (isolation none): its worker dies,
+    it is tried once more (retries = 1), then recorded failed. Run 2 aborts in its own
+    worker process (isolated): a failed run with its line. Run 0 completes."""
+    body = '''retries = 1
+[zip]
+"plants.solver.parameters.fault" = [0, 3, 1]
+"plants.solver.isolation" = ["process", "none", "process"]
+'''
+    path = sweep_file(tmp_path, "faults", body, base=misbehaving_folder / "misbehaving.toml",
+                      overrides=[])
+    out = tmp_path / "out"
+    result = cli("sweep", path, "--out", out, "--workers", "2", timeout=300)
+    check_one_line(result.returncode, result.stdout, result.stderr, 1,
+                   "sweep faults: 2 of 3 runs failed (the first, run 1: the run's worker died")
+    table = read_sweep(out)
+    assert list(table["status"]) == ["completed", "failed", "failed"]
+    assert table["tries"][1] == 2
+    assert "the run's worker died" in table["error"][1]
+    assert table["error"][2] == "plant 'solver' crashed at t=0.49 (SIGABRT)"
+    assert read_log(table["log"][2]).status == "failed"  # its log came back, finished
+    assert table["log"][1] == ""  # nothing came back from the dead worker
+
+
+def test_ctrl_c_keeps_what_finished_and_resume_runs_only_the_rest(tmp_path):
+    body = '''
+[zip]
+"phases.train.duration" = [2.0, 2.0, 40.0]
+"seeds.random_state" = [1, 2, 3]
+'''
+    path = sweep_file(tmp_path, "stopped", body)
+    out = tmp_path / "out"
+    process = popen("sweep", path, "--out", out, "--workers", "2")
+    try:
+        deadline = time.monotonic() + 240
+        while len(list((out / "logs").glob("run-*.mcap"))) < 2:
+            assert time.monotonic() < deadline and process.poll() is None, "no two runs"
+            time.sleep(0.1)
+        process.send_signal(signal.SIGINT)
+        stdout, stderr = process.communicate(timeout=120)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    line = check_one_line(process.returncode, stdout, stderr, 130, "sweep interrupted: 2 of 3 "
+                          "runs finished; the table so far: ")
+    assert line.endswith("results.csv")
+    table = read_sweep(out)
+    assert list(table["status"]) == ["completed", "completed", "cancelled"]
+    result = cli("sweep", path, "--out", out, "--workers", "2", "--resume", timeout=300)
+    assert result.returncode == 0, result.stderr
+    table = read_sweep(out)
+    assert list(table["status"]) == ["completed"] * 3
+    assert list(table["worker"][:2]) == ["resumed", "resumed"]
+    assert table["worker"][2] != "resumed"
+    assert len(list((out / "logs").glob("run-*.mcap"))) == 3
+
+
+def _dask(*args: str) -> subprocess.Popen[str]:
+    executable = Path(sys.executable).with_name("dask")
+    command = [str(executable)] if executable.exists() else [sys.executable, "-m", "dask"]
+    return subprocess.Popen([*command, *args], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[2])})
+
+
+def test_a_sweep_on_a_scheduler_and_two_workers_of_their_own(tmp_path):
+    scheduler_file = tmp_path / "scheduler.json"
+    scheduler = _dask("scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                      "--scheduler-file", str(scheduler_file))
+    workers = []
+    try:
+        deadline = time.monotonic() + 60
+        while not scheduler_file.exists():
+            assert time.monotonic() < deadline and scheduler.poll() is None, "no scheduler"
+            time.sleep(0.1)
+        address = json.loads(scheduler_file.read_text())["address"]
+        assert address.startswith("tcp://127.0.0.1:")
+        workers = [_dask("worker", address, "--nthreads", "1", "--no-dashboard",
+                         "--host", "127.0.0.1", "--name", f"w{i}") for i in range(2)]
+        path = sweep_file(tmp_path, "remote", TWO_RUNS)
+        result = cli("sweep", path, "--out", tmp_path / "out", "--scheduler", address,
+                     timeout=300)
+        assert result.returncode == 0, result.stderr
+        table = read_sweep(tmp_path / "out")
+        assert list(table["status"]) == ["completed", "completed"]
+        assert all(read_log(log).status == "completed" for log in table["log"])
+    finally:
+        for process in [*workers, scheduler]:
+            process.terminate()
+        for process in [*workers, scheduler]:
+            try:
+                process.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+
+
+def test_an_unreachable_scheduler_is_one_line(tmp_path):
+    path = sweep_file(tmp_path, "nowhere", TWO_RUNS)
+    result = cli("sweep", path, "--out", tmp_path / "out", "--scheduler",
+                 "tcp://127.0.0.1:1", timeout=120)
+    check_one_line(result.returncode, result.stdout, result.stderr, 1,
+                   "cannot reach the Dask scheduler at tcp://127.0.0.1:1")
