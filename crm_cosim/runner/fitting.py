@@ -126,6 +126,6 @@ def evaluate_model(spec: ModelSpec, model: Any, data: RunData, columns: ModelCol
         try:
             result[phase] = prediction_metrics(model, t, X, U, spec.valid_time_tolerance)
         except (ModelError, ValueError, FloatingPointError) as error:
-            result[phase] = {"nrmse": math.nan, "valid_time": 0.0,
+            result[phase] = {"nrmse": math.nan, "mse": math.nan, "valid_time": 0.0,
                              "duration": float(t[-1] - t[0]), "error": str(error)}
     return result

@@ -130,6 +130,7 @@ class _Run:
         self.t = 0.0
         self.activity = "while starting the plants"  # what the run is doing (for Ctrl-C)
         self.image_dirs: dict[str, Path] = {}
+        self.fit_seconds: dict[str, float] = {}
         self.image_recorders: list[ImageDirectoryRecorder] = []
         self.interrupts = InterruptGate()
 
@@ -266,6 +267,9 @@ def _conclude(scenario: Scenario, info: dict[str, dict[str, Any]], run: _Run,
                                        f"{failure.one_line()}", source="experiment")
     summary = summarize(scenario, data, run.models, run.tests, status, baselines)
     summary["wall_time"] = time.perf_counter() - wall_start
+    for name, seconds in run.fit_seconds.items():  # wall time of each fit (the paper's
+        if name in summary.get("models", {}):         # "computation time", Fig. A3C)
+            summary["models"][name]["fit_seconds"] = seconds
     if error is not None:
         summary["error"] = error_line(error)
     t_end = float(getattr(orchestrator, "time", 0.0) or 0.0)
@@ -362,6 +366,7 @@ def _fit_model(run: _Run, name: str) -> None:
     model = fit_model(spec, scenario.seeds.random_state, t, X, U, columns.feature_names,
                       columns.input_names)
     fit_seconds = time.perf_counter() - t_fit
+    run.fit_seconds[name] = fit_seconds
     run.models[name], run.columns[name] = model, columns
     analysis = None
     if is_cluster_model(model):

@@ -215,6 +215,9 @@ def control_summary(t: np.ndarray, X: np.ndarray, U: np.ndarray, mpc: dict[str, 
         dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
         residence = control_metrics.residence_times(labels, n_clusters, dt)
         summary["residence"] = [float(v) for v in residence.fraction]
+        if len(labels):  # where the plant was when the controller took over
+            summary["start_cluster"] = int(labels[0])
+            summary["start_state"] = [float(v) for v in X[0]]
     return summary
 
 
