@@ -164,7 +164,8 @@ def _local_cluster(workers: int) -> Any:
     dask.config.set({"distributed.scheduler.allowed-failures": 0})
     return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                         host="127.0.0.1", dashboard_address=None,
-                        silence_logs=logging.CRITICAL, env=dict(_ONE_THREAD))
+                        silence_logs=logging.CRITICAL, env=dict(_ONE_THREAD),
+                        preload=["crm_cosim.sweep.worker_setup"])
 
 
 def connect(scheduler: str | None, scheduler_file: str | None, security: Any,
@@ -293,19 +294,18 @@ def _execute(client: Any, todo: list[PlannedRun], files: dict[str, tuple[bool, b
     from distributed import as_completed
 
     log_dir = str(logs.resolve()) if shared_logs else None
-    by_key: dict[str, tuple[PlannedRun, int]] = {}
+    by_key: dict[str, tuple[PlannedRun, int, float]] = {}
 
     def submit(run: PlannedRun, attempt: int) -> Any:
         future = client.submit(run_one, _request(run, files, log_dir), pure=False,
                                key=f"crm-cosim-run-{run.index}-{run.run_id}-{attempt}")
-        by_key[future.key] = (run, attempt)
+        by_key[future.key] = (run, attempt, time.perf_counter())
         return future
 
     pending = as_completed([submit(run, 1) for run in todo], with_results=False)
     try:
         for future in pending:
-            run, attempt = by_key[future.key]
-            started = time.perf_counter()
+            run, attempt, submitted = by_key[future.key]
             try:
                 reply: RunReply = future.result()
             except Exception as failure:  # the worker died (or the task could not start)
@@ -313,7 +313,7 @@ def _execute(client: Any, todo: list[PlannedRun], files: dict[str, tuple[bool, b
                     pending.add(submit(run, attempt + 1))
                     continue
                 rows[run.index] = _row(run, "failed", f"the run's worker died: "
-                                       f"{error_line(failure)}", time.perf_counter() - started,
+                                       f"{error_line(failure)}", time.perf_counter() - submitted,
                                        None, None, "", attempt)
                 bar.update(rows[run.index])
                 continue

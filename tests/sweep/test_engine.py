@@ -17,8 +17,8 @@ from mcap.reader import make_reader
 
 from crm_cosim.recording import read_log
 from crm_cosim.sweep import read_sweep
-from tests.e2e.conftest import check_one_line, cli, no_traceback, popen
-from tests.sweep.conftest import sweep_file
+from tests.e2e.conftest import check_one_line, cli, no_traceback
+from tests.sweep.conftest import ROOT, sweep_file
 
 TWO_RUNS = '''
 [zip]
@@ -102,13 +102,18 @@ def test_ctrl_c_keeps_what_finished_and_resume_runs_only_the_rest(tmp_path):
 '''
     path = sweep_file(tmp_path, "stopped", body)
     out = tmp_path / "out"
-    process = popen("sweep", path, "--out", out, "--workers", "2")
+    # its own process group, signalled as a whole: what a terminal's Ctrl-C does (the
+    # local cluster's workers get the SIGINT too)
+    process = subprocess.Popen(
+        [sys.executable, "-m", "crm_cosim", "sweep", str(path), "--out", str(out),
+         "--workers", "2"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        text=True, env={**os.environ, "PYTHONPATH": str(ROOT)}, start_new_session=True)
     try:
         deadline = time.monotonic() + 240
         while len(list((out / "logs").glob("run-*.mcap"))) < 2:
             assert time.monotonic() < deadline and process.poll() is None, "no two runs"
             time.sleep(0.1)
-        process.send_signal(signal.SIGINT)
+        os.killpg(process.pid, signal.SIGINT)
         stdout, stderr = process.communicate(timeout=120)
     finally:
         if process.poll() is None:
