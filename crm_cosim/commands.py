@@ -114,7 +114,9 @@ def replay_command(args: Any) -> int:
     """``crm-cosim replay``: print the summary and analysis; refit, plots, CSV and image
     export.  A sweep's folder or table: its runs, one line each."""
     target = Path(args.log)
-    if target.is_dir() or target.suffix in (".parquet", ".csv"):
+    if (target.is_dir() and ((target / "results.parquet").exists()
+                             or (target / "results.csv").exists())) \
+            or target.suffix in (".parquet", ".csv"):
         from crm_cosim.sweep.table import describe_sweep, read_sweep
 
         print(describe_sweep(read_sweep(target)))

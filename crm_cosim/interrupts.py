@@ -23,10 +23,18 @@ def ignore_further_interrupts() -> None:
         pass
 
 
+#: code where a KeyboardInterrupt must not be raised: an import (it would leave modules
+#: half-initialised) and threadpoolctl's ctypes callback (a ctypes callback swallows the
+#: exception and prints its traceback: seen when a Ctrl-C hit the fit's BLAS probe)
+_UNSAFE_FRAMES = ("<frozen importlib", "threadpoolctl.py")
+
+
 def _importing(frame: Any) -> bool:
-    """Whether the interrupted code is inside an import (importlib's frames on the stack)."""
+    """Whether the interrupted code is inside an import or a known ctypes callback (see
+    ``_UNSAFE_FRAMES``), where the signal must be delivered again a little later."""
     while frame is not None:
-        if frame.f_code.co_filename.startswith("<frozen importlib"):
+        name = frame.f_code.co_filename
+        if name.startswith(_UNSAFE_FRAMES[0]) or name.endswith(_UNSAFE_FRAMES[1:]):
             return True
         frame = frame.f_back
     return False
@@ -68,8 +76,8 @@ class InterruptGate:
             self._pending = True
             return
         if _importing(frame):
-            # a KeyboardInterrupt inside an import (the fit's first ``import sklearn``)
-            # leaves half-initialised modules behind: deliver the signal again shortly
+            # inside an import (the fit's first ``import sklearn``) or a ctypes callback:
+            # deliver the signal again shortly, once that code has returned
             timer = threading.Timer(0.05, os.kill, (os.getpid(), signal.SIGINT))
             timer.daemon = True
             timer.start()

@@ -85,7 +85,8 @@ def read_sweep(path: str | Path) -> Any:
 
     path = Path(path)
     if path.is_dir():
-        path = path / "results.parquet"
+        path = path / "results.parquet" if (path / "results.parquet").exists() \
+            else path / "results.csv"
     if not path.exists():
         raise LogError(f"sweep table not found: {path}")
     try:

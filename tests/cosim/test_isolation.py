@@ -38,8 +38,10 @@ def misbehaving(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def leftovers() -> set[str]:
     """What an isolated plant could leave behind: shared memory segments, extracted FMUs."""
-    shm = {f"shm:{name}" for name in os.listdir("/dev/shm")} if Path("/dev/shm").is_dir() \
-        else set()
+    # Python's named blocks (psm_*): the channel's memfd has no name; other names in
+    # /dev/shm belong to whatever else runs on the machine
+    shm = {f"shm:{name}" for name in os.listdir("/dev/shm") if name.startswith("psm_")} \
+        if Path("/dev/shm").is_dir() else set()
     temp = {f"tmp:{p.name}" for p in Path(tempfile.gettempdir()).glob("crm-cosim-fmu-*")}
     return shm | temp
 

@@ -65,7 +65,13 @@ def workers_of(folder: Path) -> list[int]:
 
 
 def shared_memory() -> set[str]:
-    return set(os.listdir("/dev/shm")) if Path("/dev/shm").is_dir() else set()
+    """Python's named shared memory blocks (``psm_*``, what ``multiprocessing.shared_memory``
+    names them). The channel's block is an anonymous memfd and has no name at all; this
+    catches a return to named blocks. Other names in /dev/shm belong to whatever else runs
+    on the machine (Dask's semaphores, for one), so they are not counted."""
+    if not Path("/dev/shm").is_dir():
+        return set()
+    return {name for name in os.listdir("/dev/shm") if name.startswith("psm_")}
 
 
 def wait_for(condition, timeout: float = 60.0) -> None:
