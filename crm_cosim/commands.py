@@ -83,6 +83,9 @@ def sweep_command(args: Any) -> int:
                              f"{', '.join(missing)}")
         security = Security(tls_ca_file=args.tls_ca_file, tls_client_cert=args.tls_cert,
                             tls_client_key=args.tls_key, require_encryption=True)
+    if security is None and (args.scheduler or "").startswith("tls://"):
+        raise UsageError(f"--scheduler {args.scheduler}: TLS needs --tls-ca-file, --tls-cert "
+                         "and --tls-key")
     if args.scheduler and args.scheduler_file:
         raise UsageError("give --scheduler or --scheduler-file, not both")
     if args.workers is not None and args.workers < 1:

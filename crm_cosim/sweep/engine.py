@@ -181,7 +181,7 @@ def connect(scheduler: str | None, scheduler_file: str | None, security: Any,
             client = Client(scheduler, scheduler_file=scheduler_file, security=security,
                             timeout=20)
         return client, None
-    except (OSError, TimeoutError, ValueError) as error:
+    except (OSError, TimeoutError, ValueError, TypeError) as error:  # TypeError: TLS setup
         where = scheduler or f"the scheduler file {scheduler_file}"
         raise CrmCosimError(f"cannot reach the Dask scheduler at {where}: "
                             f"{error_line(error)}") from None

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -13,6 +14,7 @@ import time
 from pathlib import Path
 
 import pandas as pd
+import pytest
 from mcap.reader import make_reader
 
 from crm_cosim.recording import read_log
@@ -140,36 +142,119 @@ def _dask(*args: str) -> subprocess.Popen[str]:
                             env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[2])})
 
 
-def test_a_sweep_on_a_scheduler_and_two_workers_of_their_own(tmp_path):
-    scheduler_file = tmp_path / "scheduler.json"
-    scheduler = _dask("scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-                      "--scheduler-file", str(scheduler_file))
-    workers = []
-    try:
+class _Cluster:
+    """A ``dask scheduler`` and two ``dask worker`` processes on 127.0.0.1 (``tls``: with
+    certificates, the scheduler reached only over TLS); ended with the test."""
+
+    def __init__(self, folder: Path, tls: list[str] | None = None) -> None:
+        self.tls = tls or []
+        scheduler_file = folder / "scheduler.json"
+        protocol = ["--protocol", "tls"] if tls else []
+        self.processes = [_dask("scheduler", "--host", "127.0.0.1", "--port", "0",
+                                "--no-dashboard", "--scheduler-file", str(scheduler_file),
+                                *protocol, *self.tls)]
         deadline = time.monotonic() + 60
         while not scheduler_file.exists():
-            assert time.monotonic() < deadline and scheduler.poll() is None, "no scheduler"
+            assert time.monotonic() < deadline and self.processes[0].poll() is None, \
+                "no scheduler"
             time.sleep(0.1)
-        address = json.loads(scheduler_file.read_text())["address"]
-        assert address.startswith("tcp://127.0.0.1:")
-        workers = [_dask("worker", address, "--nthreads", "1", "--no-dashboard",
-                         "--host", "127.0.0.1", "--name", f"w{i}") for i in range(2)]
+        self.address = json.loads(scheduler_file.read_text())["address"]
+        self.processes += [_dask("worker", self.address, "--nthreads", "1", "--no-dashboard",
+                                 "--host", "127.0.0.1", "--name", f"w{i}", *self.tls)
+                           for i in range(2)]
+
+    def close(self) -> None:
+        for process in self.processes:
+            process.terminate()
+        for process in self.processes:
+            try:
+                process.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+
+
+def test_a_sweep_on_a_scheduler_and_two_workers_of_their_own(tmp_path):
+    cluster = _Cluster(tmp_path)
+    try:
+        assert cluster.address.startswith("tcp://127.0.0.1:")
         path = sweep_file(tmp_path, "remote", TWO_RUNS)
-        result = cli("sweep", path, "--out", tmp_path / "out", "--scheduler", address,
+        result = cli("sweep", path, "--out", tmp_path / "out", "--scheduler", cluster.address,
                      timeout=300)
         assert result.returncode == 0, result.stderr
         table = read_sweep(tmp_path / "out")
         assert list(table["status"]) == ["completed", "completed"]
         assert all(read_log(log).status == "completed" for log in table["log"])
     finally:
-        for process in [*workers, scheduler]:
-            process.terminate()
-        for process in [*workers, scheduler]:
-            try:
-                process.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait()
+        cluster.close()
+
+
+def _certificates(folder: Path) -> list[str]:
+    """A CA and one certificate it signed for 127.0.0.1 (scheduler, workers and client)."""
+    def openssl(*args: str) -> None:
+        subprocess.run(["openssl", *args], cwd=folder, check=True, capture_output=True)
+
+    openssl("req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "2", "-subj",
+            "/CN=crm-cosim test CA", "-keyout", "ca.key", "-out", "ca.pem")
+    openssl("req", "-newkey", "rsa:2048", "-nodes", "-subj", "/CN=127.0.0.1", "-keyout",
+            "key.pem", "-out", "cert.csr")
+    (folder / "san.ext").write_text("subjectAltName = IP:127.0.0.1\n")
+    openssl("x509", "-req", "-in", "cert.csr", "-CA", "ca.pem", "-CAkey", "ca.key",
+            "-CAcreateserial", "-days", "2", "-extfile", "san.ext", "-out", "cert.pem")
+    return ["--tls-ca-file", str(folder / "ca.pem"), "--tls-cert", str(folder / "cert.pem"),
+            "--tls-key", str(folder / "key.pem")]
+
+
+@pytest.mark.skipif(shutil.which("openssl") is None, reason="needs the openssl command")
+def test_a_sweep_over_tls_and_none_without_the_certificates(tmp_path):
+    tls = _certificates(tmp_path)
+    cluster = _Cluster(tmp_path, tls)
+    try:
+        assert cluster.address.startswith("tls://127.0.0.1:")
+        path = sweep_file(tmp_path, "secure", TWO_RUNS)
+        result = cli("sweep", path, "--out", tmp_path / "out", "--scheduler", cluster.address,
+                     *tls, timeout=300)
+        assert result.returncode == 0, result.stderr
+        assert list(read_sweep(tmp_path / "out")["status"]) == ["completed", "completed"]
+        plain = cli("sweep", path, "--out", tmp_path / "plain", "--scheduler",
+                    cluster.address, timeout=120)
+        check_one_line(plain.returncode, plain.stdout, plain.stderr, 2,
+                       f"--scheduler {cluster.address}: TLS needs --tls-ca-file")
+        # and the TLS scheduler refuses a plain connection
+        tcp = cluster.address.replace("tls://", "tcp://")
+        plain = cli("sweep", path, "--out", tmp_path / "plain", "--scheduler", tcp,
+                    timeout=120)
+        check_one_line(plain.returncode, plain.stdout, plain.stderr, 1,
+                       f"cannot reach the Dask scheduler at {tcp}")
+    finally:
+        cluster.close()
+
+
+def test_shared_logs_are_written_by_the_workers_into_the_folder(tmp_path):
+    path = sweep_file(tmp_path, "shared", TWO_RUNS)
+    out = tmp_path / "out"
+    result = cli("sweep", path, "--out", out, "--workers", "2", "--shared-logs", timeout=300)
+    assert result.returncode == 0, result.stderr
+    table = read_sweep(out)
+    for log in table["log"]:
+        assert Path(log).parent == (out / "logs").resolve()
+        assert read_log(log).status == "completed"
+
+
+def test_the_local_cluster_listens_on_this_machine_only():
+    from crm_cosim.sweep.engine import connect
+
+    client, cluster = connect(None, None, None, 1)
+    try:
+        assert client.scheduler.address.startswith("tcp://127.0.0.1:")
+        workers = client.scheduler_info()["workers"]
+        assert len(workers) == 1 and all(w.startswith("tcp://127.0.0.1:") for w in workers)
+        assert all(info["nthreads"] == 1 for info in workers.values())
+        assert client.run(lambda: os.environ.get("OMP_NUM_THREADS")) == {
+            address: "1" for address in workers}
+    finally:
+        client.close()
+        cluster.close()
 
 
 def test_an_unreachable_scheduler_is_one_line(tmp_path):

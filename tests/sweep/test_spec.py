@@ -112,3 +112,15 @@ def test_missing_files_and_bad_options(tmp_path):
         check_one_line(result.returncode, result.stdout, result.stderr, 2, part)
     with pytest.raises(SweepError, match="sweep file not found"):
         load_sweep(ROOT / "no-such-sweep.toml")
+
+
+def test_table_values_are_swept_as_tables(tmp_path):
+    path = sweep_file(tmp_path, "targets", """
+[grid]
+"controller.target" = [
+    { kind = "point", point = [-8.4853, -8.4853, 27.0] },
+    { kind = "point", point = [8.4853, 8.4853, 27.0] },
+]
+""")
+    runs = plan_runs(load_sweep(path))
+    assert [r.scenario.controller.target.point[0] for r in runs] == [-8.4853, 8.4853]
