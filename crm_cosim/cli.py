@@ -73,6 +73,8 @@ def _build_parser() -> argparse.ArgumentParser:
                             "(default: a local cluster on 127.0.0.1)")
     sweep.add_argument("--scheduler-file", metavar="FILE",
                        help="the scheduler file of an existing Dask cluster")
+    sweep.add_argument("--timeout", type=float, default=20.0, metavar="SECONDS",
+                       help="how long an existing scheduler has to answer (default 20)")
     sweep.add_argument("--workers", type=int, metavar="N",
                        help="worker processes of the local cluster (default: one per CPU, "
                             "at most one per run)")

@@ -88,13 +88,16 @@ def sweep_command(args: Any) -> int:
                          "and --tls-key")
     if args.scheduler and args.scheduler_file:
         raise UsageError("give --scheduler or --scheduler-file, not both")
+    if not args.timeout > 0:
+        raise UsageError(f"--timeout must be > 0 seconds, got {args.timeout}")
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers must be at least 1, got {args.workers}")
     out = Path(args.out) if args.out else Path("logs") / "sweeps" / spec.name
     outcome = run_sweep(spec, out, scheduler=args.scheduler,
                         scheduler_file=args.scheduler_file, security=security,
                         workers=args.workers, resume=args.resume,
-                        shared_logs=args.shared_logs, progress=not args.quiet)
+                        shared_logs=args.shared_logs, progress=not args.quiet,
+                        connect_timeout=args.timeout)
     if outcome.interrupted:
         ignore_further_interrupts()  # stopping already: print what was done undisturbed
     done = [row for row in outcome.rows if row["status"] == "completed"]

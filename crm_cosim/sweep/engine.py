@@ -169,8 +169,9 @@ def _local_cluster(workers: int) -> Any:
 
 
 def connect(scheduler: str | None, scheduler_file: str | None, security: Any,
-            workers: int) -> tuple[Any, Any]:
-    """A Dask client (and the local cluster it owns, or ``None``)."""
+            workers: int, timeout: float = 20.0) -> tuple[Any, Any]:
+    """A Dask client (and the local cluster it owns, or ``None``); an existing
+    scheduler must answer within ``timeout`` seconds."""
     from distributed import Client
 
     try:
@@ -179,12 +180,12 @@ def connect(scheduler: str | None, scheduler_file: str | None, security: Any,
             return Client(cluster), cluster
         with _quiet_dask():
             client = Client(scheduler, scheduler_file=scheduler_file, security=security,
-                            timeout=20)
+                            timeout=timeout)
         return client, None
     except (OSError, TimeoutError, ValueError, TypeError) as error:  # TypeError: TLS setup
         where = scheduler or f"the scheduler file {scheduler_file}"
-        raise CrmCosimError(f"cannot reach the Dask scheduler at {where}: "
-                            f"{error_line(error)}") from None
+        raise CrmCosimError(f"cannot reach the Dask scheduler at {where} (waited "
+                            f"{timeout:g} s): {error_line(error)}") from None
 
 
 @contextlib.contextmanager
@@ -228,12 +229,13 @@ class _Progress:
 def run_sweep(spec: SweepSpec, out_dir: str | Path, *, scheduler: str | None = None,
               scheduler_file: str | None = None, security: Any = None,
               workers: int | None = None, resume: bool = False, shared_logs: bool = False,
-              progress: bool = True) -> SweepOutcome:
+              progress: bool = True, connect_timeout: float = 20.0) -> SweepOutcome:
     """Run every run of ``spec`` (see the module docstring) into ``out_dir``: the logs
     in ``out_dir/logs/``, the table as ``results.parquet`` and ``results.csv``, the
     figures as ``figures/*.png``.  ``resume`` reuses the log of every run that completed
     before (same resolved scenario and files).  ``shared_logs``: the workers write the
-    logs into ``out_dir/logs`` themselves (a folder they all see)."""
+    logs into ``out_dir/logs`` themselves (a folder they all see).  ``connect_timeout``:
+    seconds an existing scheduler has to answer."""
     from crm_cosim.sweep.table import write_figures, write_table
 
     out = Path(out_dir)
@@ -267,7 +269,8 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, *, scheduler: str | None = N
     if todo:
         count = workers or max(1, min(len(todo), len(os.sched_getaffinity(0))
                                       if hasattr(os, "sched_getaffinity") else 2))
-        client, cluster = connect(scheduler, scheduler_file, security, count)
+        client, cluster = connect(scheduler, scheduler_file, security, count,
+                                  connect_timeout)
         try:
             interrupted = _execute(client, todo, files, logs, shared_logs, spec.retries,
                                    rows, bar)

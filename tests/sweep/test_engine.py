@@ -223,7 +223,7 @@ def test_a_sweep_over_tls_and_none_without_the_certificates(tmp_path):
         # and the TLS scheduler refuses a plain connection
         tcp = cluster.address.replace("tls://", "tcp://")
         plain = cli("sweep", path, "--out", tmp_path / "plain", "--scheduler", tcp,
-                    timeout=120)
+                    "--timeout", "5", timeout=120)
         check_one_line(plain.returncode, plain.stdout, plain.stderr, 1,
                        f"cannot reach the Dask scheduler at {tcp}")
     finally:
@@ -260,6 +260,6 @@ def test_the_local_cluster_listens_on_this_machine_only():
 def test_an_unreachable_scheduler_is_one_line(tmp_path):
     path = sweep_file(tmp_path, "nowhere", TWO_RUNS)
     result = cli("sweep", path, "--out", tmp_path / "out", "--scheduler",
-                 "tcp://127.0.0.1:1", timeout=120)
+                 "tcp://127.0.0.1:1", "--timeout", "3", timeout=120)
     check_one_line(result.returncode, result.stdout, result.stderr, 1,
-                   "cannot reach the Dask scheduler at tcp://127.0.0.1:1")
+                   "cannot reach the Dask scheduler at tcp://127.0.0.1:1 (waited 3 s)")
