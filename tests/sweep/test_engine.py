@@ -263,3 +263,31 @@ def test_an_unreachable_scheduler_is_one_line(tmp_path):
                  "tcp://127.0.0.1:1", "--timeout", "3", timeout=120)
     check_one_line(result.returncode, result.stdout, result.stderr, 1,
                    "cannot reach the Dask scheduler at tcp://127.0.0.1:1 (waited 3 s)")
+
+
+def test_the_progress_bar_counts_runs_and_failures_on_a_terminal(tmp_path, misbehaving_folder):
+    import pty
+
+    body = '[zip]\n"plants.solver.parameters.fault" = [0, 1]\n'
+    path = sweep_file(tmp_path, "bar", body, base=misbehaving_folder / "misbehaving.toml",
+                      overrides=[])
+    leader, follower = pty.openpty()
+    process = subprocess.Popen(
+        [sys.executable, "-m", "crm_cosim", "sweep", str(path), "--out", str(tmp_path / "o"),
+         "--workers", "2"], cwd=ROOT, stdout=subprocess.PIPE, stderr=follower, text=True,
+        env={**os.environ, "PYTHONPATH": str(ROOT)})
+    os.close(follower)
+    seen = b""
+    while True:
+        try:
+            chunk = os.read(leader, 4096)
+        except OSError:  # the terminal closed with the process
+            break
+        if not chunk:
+            break
+        seen += chunk
+    process.wait(timeout=300)
+    os.close(leader)
+    text = seen.decode("utf-8", "replace")
+    assert "runs 1/2" in text and "runs 2/2 (1 failed)" in text, text
+    assert process.returncode == 1
