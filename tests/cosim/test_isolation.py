@@ -14,7 +14,6 @@ from __future__ import annotations
 import os
 import re
 import signal
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -36,14 +35,26 @@ def misbehaving(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return build_misbehaving_fmu(tmp_path_factory.mktemp("misbehaving"))
 
 
-def leftovers() -> set[str]:
-    """What an isolated plant could leave behind: shared memory segments, extracted FMUs."""
-    # Python's named blocks (psm_*): the channel's memfd has no name; other names in
-    # /dev/shm belong to whatever else runs on the machine
-    shm = {f"shm:{name}" for name in os.listdir("/dev/shm") if name.startswith("psm_")} \
-        if Path("/dev/shm").is_dir() else set()
-    temp = {f"tmp:{p.name}" for p in Path(tempfile.gettempdir()).glob("crm-cosim-fmu-*")}
-    return shm | temp
+def named_shared_memory() -> set[str]:
+    """Python's named shared memory blocks (psm_*): the channel's memfd has no name, so a
+    new one would be a regression; other names in /dev/shm belong to whatever else runs
+    on the machine."""
+    if not Path("/dev/shm").is_dir():
+        return set()
+    return {name for name in os.listdir("/dev/shm") if name.startswith("psm_")}
+
+
+class _Extraction(Observer):
+    """Remembers the folder each plant's FMU was extracted into (made in this process)."""
+
+    def __init__(self, *plants: FMUPlant) -> None:
+        self.plants, self.folders = plants, []
+
+    def on_start(self, info):
+        self.folders = [plant._unzip_dir for plant in self.plants]
+
+    def removed(self) -> bool:
+        return bool(self.folders) and all(f and not Path(f).exists() for f in self.folders)
 
 
 def assert_reaped(pid: int | None) -> None:
@@ -53,10 +64,11 @@ def assert_reaped(pid: int | None) -> None:
 
 
 def run(plant: FMUPlant, duration: float = 0.5, step: float = 0.01,
-        inputs: list[float] | None = None) -> np.ndarray:
+        inputs: list[float] | None = None, observers: tuple[Observer, ...] = ()
+        ) -> np.ndarray:
     """Two phases (the second with ``inputs`` set); every step's (t, inputs, outputs)."""
     recorder = RecordingObserver()
-    with Orchestrator([plant], step, observers=[recorder]) as orchestrator:
+    with Orchestrator([plant], step, observers=[recorder, *observers]) as orchestrator:
         orchestrator.run_phase("first", duration)
         if inputs is not None:
             plant.inputs[:] = inputs
@@ -194,13 +206,14 @@ DEATHS = {
 @pytest.mark.parametrize("kind", list(KINDS))
 @pytest.mark.parametrize("fault", list(DEATHS))
 def test_a_worker_that_dies_is_one_plant_error_and_leaves_nothing(fault, kind, misbehaving):
-    before = leftovers()
+    before = named_shared_memory()
     recorder = RecordingObserver()
     plant = FMUPlant(misbehaving, "m", isolation="process", step_timeout=1.0,
                      parameters={"fault": FAULTS[fault], "fail_at": 0.05,
                                  "hang_seconds": 60.0}, **KINDS[kind])
+    extraction = _Extraction(plant)
     with pytest.raises(PlantError) as failure:
-        with Orchestrator([plant], 0.01, observers=[recorder]) as orchestrator:
+        with Orchestrator([plant], 0.01, observers=[recorder, extraction]) as orchestrator:
             orchestrator.run_phase("p", 0.5)
     assert str(failure.value) == DEATHS[fault]
     assert "\n" not in str(failure.value)
@@ -208,7 +221,7 @@ def test_a_worker_that_dies_is_one_plant_error_and_leaves_nothing(fault, kind, m
     errors = [e for e in recorder.events if e.level == "error"]
     assert errors and errors[0].message == DEATHS[fault] and errors[0].source == "m"
     assert_reaped(plant.worker_pid)
-    assert leftovers() <= before
+    assert extraction.removed() and named_shared_memory() <= before
 
 
 class _Killer(Observer):
@@ -225,22 +238,25 @@ class _Killer(Observer):
 
 @pytest.mark.parametrize("kind", list(KINDS))
 def test_a_worker_killed_from_outside_is_named_as_killed(kind, misbehaving):
-    before = leftovers()
+    before = named_shared_memory()
     plant = FMUPlant(misbehaving, "m", isolation="process", **KINDS[kind])
+    extraction = _Extraction(plant)
     with pytest.raises(PlantError) as failure:
-        with Orchestrator([plant], 0.01, observers=[_Killer(plant, 0.1)]) as orchestrator:
+        with Orchestrator([plant], 0.01, observers=[_Killer(plant, 0.1),
+                                                    extraction]) as orchestrator:
             orchestrator.run_phase("p", 0.5)
     assert re.fullmatch(r"plant 'm' was killed at t=0\.1 \(SIGKILL\)", str(failure.value))
     assert_reaped(plant.worker_pid)
-    assert leftovers() <= before
+    assert extraction.removed() and named_shared_memory() <= before
 
 
 def test_a_finished_run_stops_its_worker(lorenz_fmi2):
-    before = leftovers()
+    before = named_shared_memory()
     plant = FMUPlant(lorenz_fmi2, "lorenz", isolation="process")
-    run(plant, duration=0.05)
+    extraction = _Extraction(plant)
+    run(plant, duration=0.05, observers=(extraction,))
     assert_reaped(plant.worker_pid)
-    assert leftovers() <= before
+    assert extraction.removed() and named_shared_memory() <= before
     with pytest.raises(PlantError, match="has no worker"):
         plant.get_state()
 
