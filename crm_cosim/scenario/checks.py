@@ -152,6 +152,14 @@ def resolve_fmu_path(scenario: Scenario, plant: PlantSpec) -> Path:
     return _relative_to_scenario(scenario, plant.source)
 
 
+def plant_file(scenario: Scenario, plant: PlantSpec) -> Path:
+    """The file a plant runs from: its FMU (see :func:`resolve_fmu_path`) or the log it
+    replays, relative to the scenario file."""
+    if plant.fmu is not None:
+        return resolve_fmu_path(scenario, plant)
+    return _relative_to_scenario(scenario, str(plant.replay))
+
+
 def _relative_to_scenario(scenario: Scenario, file: str) -> Path:
     path = Path(file)
     if not path.is_absolute() and scenario.source:

@@ -62,10 +62,14 @@ class SweepOutcome:
         return [row for row in self.rows if row["status"] != "completed"]
 
 
-def plan_runs(spec: SweepSpec) -> list[PlannedRun]:
-    """Every run as a validated scenario (a bad value is one line naming the sweep's key)."""
+def plan_runs(spec: SweepSpec, packed: dict[str, tuple[bool, bytes]] | None = None
+              ) -> list[PlannedRun]:
+    """Every run as a validated scenario (a bad value is one line naming the sweep's key).
+    ``packed`` collects the bytes of every file the runs name, each read once, by
+    absolute path."""
     from crm_cosim.scenario import load_scenario
 
+    packed = {} if packed is None else packed
     runs = []
     for index, values in enumerate(spec.runs()):
         try:
@@ -75,33 +79,31 @@ def plan_runs(spec: SweepSpec) -> list[PlannedRun]:
             where = ", ".join(f"{k}={v!r}" for k, v in values.items()) or "the base scenario"
             raise SweepError(f"{spec.source}: run {index} ({where}): {error.one_line()}"
                              ) from None
-        runs.append(PlannedRun(index, values, scenario, _run_id(scenario)))
+        runs.append(PlannedRun(index, values, scenario, _run_id(scenario, packed)))
     return runs
 
 
 def _plant_files(scenario: Any) -> dict[str, Path]:
-    """The files a scenario's plants name (built-in FMUs excluded), by the name written."""
-    from crm_cosim.scenario.checks import resolve_fmu_path
+    """The files a scenario's plants name (built-in FMUs excluded): the name written ->
+    the absolute path."""
+    from crm_cosim.scenario.checks import plant_file
 
-    files = {}
-    for plant in scenario.plants:
-        if plant.fmu is not None and plant.built_in:
-            continue
-        files[plant.source] = resolve_fmu_path(scenario, plant) if plant.fmu is not None \
-            else (Path(scenario.source).parent / plant.replay
-                  if not Path(plant.replay).is_absolute() else Path(plant.replay))
-    return files
+    return {plant.source: plant_file(scenario, plant).resolve() for plant in scenario.plants
+            if not (plant.fmu is not None and plant.built_in)}
 
 
-def _run_id(scenario: Any) -> str:
-    """A hash of the resolved scenario and the bytes of every file it names."""
+def _run_id(scenario: Any, packed: dict[str, tuple[bool, bytes]]) -> str:
+    """A hash of the resolved scenario and the bytes of every file it names (packed into
+    ``packed`` on the way)."""
     digest = hashlib.sha256()
     config = scenario.model_dump(mode="json")
     config.pop("source", None)
     digest.update(json.dumps(config, sort_keys=True).encode())
     for name, path in sorted(_plant_files(scenario).items()):
+        if str(path) not in packed:
+            packed[str(path)] = pack_path(path)
         digest.update(name.encode())
-        digest.update(pack_path(path)[1])
+        digest.update(packed[str(path)][1])
     return digest.hexdigest()[:12]
 
 
@@ -110,10 +112,10 @@ def _request(run: PlannedRun, files: dict[str, tuple[bool, bytes]],
     scenario = run.scenario
     names = _plant_files(scenario)
     plants = [p.model_copy(update={("fmu" if p.fmu is not None else "replay"):
-                                   str(names[p.source].resolve())})
+                                   str(names[p.source])})
               if p.source in names else p for p in scenario.plants]
     scenario = scenario.model_copy(update={"plants": plants})
-    mine = {str(names[n].resolve()): files[str(names[n].resolve())] for n in names}
+    mine = {str(path): files[str(path)] for path in names.values()}
     return RunRequest(run.index, run.run_id, scenario, run.log_name, mine, log_dir)
 
 
@@ -245,7 +247,8 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, *, scheduler: str | None = N
     except OSError as error:
         raise CrmCosimError(f"cannot create the sweep folder {out}: "
                             f"{error.strerror or error}") from None
-    runs = plan_runs(spec)
+    files: dict[str, tuple[bool, bytes]] = {}
+    runs = plan_runs(spec, files)
     rows: dict[int, dict[str, Any]] = {}
     todo = []
     for run in runs:
@@ -256,12 +259,6 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, *, scheduler: str | None = N
                                    summary, previous[0].resolve(), "resumed", 0)
         else:
             todo.append(run)
-    files: dict[str, tuple[bool, bytes]] = {}
-    for run in todo:
-        for path in _plant_files(run.scenario).values():
-            key = str(path.resolve())
-            if key not in files:
-                files[key] = pack_path(path)
     bar = _Progress(len(runs), progress)
     for row in rows.values():
         bar.update(row)
