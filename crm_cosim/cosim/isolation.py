@@ -303,6 +303,8 @@ class WorkerChannel:
                 self._busy = False
                 if code == RESULT:
                     return payload
+                if not payload[0]:  # not one of ours: a bug in the worker or the FMU glue
+                    payload = ("", f"{self.label}: its worker raised {payload[1]}", payload[2])
                 raise rebuild_error(payload)
         raise self._death(t)
 
