@@ -1,12 +1,13 @@
 """Speed-up of a sweep on two local workers against one, in one process.
 
-Eight short runs of the reference Lorenz scenario (2 s of training, 1 s of test, 0.5 s of
-control, each a different seed) as one sweep on a LocalCluster of one worker, then of two
-(``--repeat`` times each, alternately). Prints the best wall times, their ratio (goal
-≥ 1.7 on 2 cores) and the engine's overhead per run: the sweep's wall time minus the runs'
-own wall times divided by the workers, per run (cluster start, shipping, collecting).
+Eight runs of the reference Lorenz scenario (``lorenz_fixed_point``: 25 s simulated, 500
+MPC solves; each with another k-means seed) as one sweep on a LocalCluster of one worker,
+then of two (``--repeat`` times each, alternately). Prints the best wall times, their ratio
+(goal ≥ 1.7 on 2 cores) and the engine's overhead per run: the sweep's wall time minus the
+runs' own wall times divided by the workers, per run (cluster start, shipping,
+collecting). ``--short`` runs 3.5 s instead (there the fixed costs dominate).
 
-    PYTHONPATH=. python benchmarks/bench_sweep.py [--runs 8] [--repeat 2]
+    PYTHONPATH=. python benchmarks/bench_sweep.py [--runs 8] [--repeat 2] [--short]
 """
 
 from __future__ import annotations
@@ -25,8 +26,8 @@ SHORT = ["phases.train.duration=2.0", "phases.test.duration=1.0",
          "model.n_clusters=6"]
 
 
-def sweep_file(folder: Path, runs: int) -> Path:
-    listed = ", ".join(f'"{item}"' for item in SHORT)
+def sweep_file(folder: Path, runs: int, short: bool) -> Path:
+    listed = ", ".join(f'"{item}"' for item in SHORT) if short else ""
     seeds = ", ".join(str(seed) for seed in range(runs))
     path = folder / "bench.toml"
     path.write_text(f'name = "bench"\nbase = "{ROOT / "scenarios" / "lorenz_fixed_point.toml"}"'
@@ -47,15 +48,17 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=8)
     parser.add_argument("--repeat", type=int, default=2)
+    parser.add_argument("--short", action="store_true")
     args = parser.parse_args()
     results: dict[int, list[tuple[float, float]]] = {1: [], 2: []}
     with tempfile.TemporaryDirectory() as work:
-        path = sweep_file(Path(work), args.runs)
+        path = sweep_file(Path(work), args.runs, args.short)
         for attempt in range(args.repeat):
             for workers in results:
                 out = Path(work) / f"out-{workers}-{attempt}"
                 results[workers].append(one_sweep(path, workers, out))
-    print(f"{args.runs} Lorenz runs (3.5 s simulated each), best of {args.repeat}:")
+    simulated = 3.5 if args.short else 25.0
+    print(f"{args.runs} Lorenz runs ({simulated:g} s simulated each), best of {args.repeat}:")
     best = {}
     for workers, measured in results.items():
         wall, own = min(measured)
