@@ -87,6 +87,9 @@ def _build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--tls-ca-file", metavar="FILE", help="CA certificate for tls://")
     sweep.add_argument("--tls-cert", metavar="FILE", help="client certificate for tls://")
     sweep.add_argument("--tls-key", metavar="FILE", help="client key for tls://")
+    sweep.add_argument("--list", action="store_true",
+                       help="check every run and list them (index, run id, values); run "
+                            "nothing")
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
 
     replay = sub.add_parser("replay", help="summarise, analyse, refit and plot a recorded run")

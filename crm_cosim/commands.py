@@ -71,6 +71,15 @@ def sweep_command(args: Any) -> int:
     from crm_cosim.sweep.spec import load_sweep
 
     spec = load_sweep(args.sweep)
+    if args.list:
+        from crm_cosim.sweep.engine import plan_runs
+
+        runs = plan_runs(spec)
+        print(f"sweep {spec.name}: {len(runs)} runs of {spec.base_path}, each checked")
+        for run in runs:
+            values = ", ".join(f"{k}={v!r}" for k, v in run.values.items()) or "(the base)"
+            print(f"  run {run.index} [{run.run_id}]: {values}")
+        return 0
     security = None
     if args.tls_ca_file or args.tls_cert or args.tls_key:
         from distributed.security import Security

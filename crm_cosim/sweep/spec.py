@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import os
 import tomllib
 from collections.abc import Sequence
 from pathlib import Path
@@ -153,7 +154,8 @@ class SweepSpec(_Spec):
     @property
     def base_path(self) -> Path:
         """The base scenario's path."""
-        return (Path(self.source).parent / self.base) if self.source else Path(self.base)
+        path = (Path(self.source).parent / self.base) if self.source else Path(self.base)
+        return Path(os.path.normpath(path))
 
     def runs(self) -> list[dict[str, Any]]:
         """Every run's assignments ``{dotted key: value}``, in a fixed order."""

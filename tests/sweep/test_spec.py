@@ -94,6 +94,18 @@ def test_a_bad_sweep_file_is_one_line_with_exit_2(case, tmp_path):
     assert not (tmp_path / "out" / "results.csv").exists()
 
 
+def test_list_checks_and_shows_every_run_without_running_any(tmp_path):
+    path = sweep_file(tmp_path, "listed", '[zip]\n"phases.train.duration" = [2.0, 3.0]\n')
+    result = cli("sweep", path, "--list", "--out", tmp_path / "out")
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    assert lines[0].startswith("sweep listed: 2 runs of ") and lines[0].endswith("each checked")
+    runs = plan_runs(load_sweep(path))
+    assert lines[1:] == [f"  run {r.index} [{r.run_id}]: phases.train.duration="
+                         f"{r.values['phases.train.duration']!r}" for r in runs]
+    assert not (tmp_path / "out").exists()
+
+
 def test_missing_files_and_bad_options(tmp_path):
     result = cli("sweep", tmp_path / "nope.toml")
     check_one_line(result.returncode, result.stdout, result.stderr, 2, "sweep file not found")
