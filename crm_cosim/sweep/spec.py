@@ -7,7 +7,7 @@ set = ["model.n_init=4"]              # fixed overrides of every run (as --set)
 retries = 1                           # tries again of a run whose worker died
 
 [grid]                                # every combination
-"seeds.model" = [0, 1, 2]
+"seeds.random_state" = [0, 1, 2]
 
 [zip]                                 # equal-length lists, taken together
 "phases.train.duration" = [5.0, 10.0, 20.0]
@@ -36,7 +36,7 @@ import os
 import tomllib
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
@@ -118,7 +118,6 @@ class SweepSpec(_Spec):
     random: RandomSpec | None = None
     figures: list[FigureSpec] = []
     source: str = ""
-    mode: Literal["sweep"] = "sweep"
 
     @field_validator("grid", "zip")
     @classmethod

@@ -19,8 +19,34 @@ from crm_cosim.builtin.registry import compile_shared_library, fmi_headers_dir
 
 DATA = Path(__file__).parent / "data"
 
+#: A scenario running the FMU (as ``misbehaving.fmu`` beside it) for 2 s of training; the
+#: fault's parameters are its plant's, to be set per run (``plants.solver.parameters.*``).
+SCENARIO = '''
+name = "misbehaving"
+step_size = 0.01
+
+[[plants]]
+name = "solver"
+fmu = "misbehaving.fmu"
+outputs = ["y", "z"]
+parameters = { fault = 0, fail_at = 0.5, hang_seconds = 120.0 }
+
+[[phases]]
+name = "train"
+duration = 2.0
+excitation = { type = "schroeder", period = 0.5, n_harmonics = 8, amplitude = 0.5 }
+'''
+
+
 #: The values of the FMU's ``fault`` parameter (0 is no fault).
 FAULTS: dict[str, int] = {"abort": 1, "segfault": 2, "exit": 3, "hang": 4, "error": 5, "nan": 6}
+
+
+def misbehaving_scenario_folder(folder: Path) -> Path:
+    """``folder`` with ``misbehaving.fmu`` and ``misbehaving.toml`` (:data:`SCENARIO`)."""
+    build_misbehaving_fmu(folder)
+    (Path(folder) / "misbehaving.toml").write_text(SCENARIO)
+    return Path(folder)
 
 
 def build_misbehaving_fmu(folder: Path) -> Path:

@@ -16,24 +16,8 @@ from pathlib import Path
 import pytest
 
 from crm_cosim.recording import read_log
-from tests.cosim.misbehaving import FAULTS, build_misbehaving_fmu
+from tests.cosim.misbehaving import FAULTS, misbehaving_scenario_folder
 from tests.e2e.conftest import check_log, check_one_line, cli, no_traceback, popen, sets
-
-SCENARIO = '''
-name = "misbehaving"
-step_size = 0.01
-
-[[plants]]
-name = "solver"
-fmu = "misbehaving.fmu"
-outputs = ["y", "z"]
-parameters = { fault = 0, fail_at = 0.5, hang_seconds = 120.0 }
-
-[[phases]]
-name = "train"
-duration = 2.0
-excitation = { type = "schroeder", period = 0.5, n_harmonics = 8, amplitude = 0.5 }
-'''
 
 #: Model Exchange through the adapter's RK4, so that the fault's time is exact
 ME = ["plants.solver.kind=me", "plants.solver.integrator=rk4",
@@ -42,10 +26,7 @@ ME = ["plants.solver.kind=me", "plants.solver.integrator=rk4",
 
 @pytest.fixture(scope="module")
 def folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    folder = tmp_path_factory.mktemp("isolated")
-    build_misbehaving_fmu(folder)
-    (folder / "misbehaving.toml").write_text(SCENARIO)
-    return folder
+    return misbehaving_scenario_folder(tmp_path_factory.mktemp("isolated"))
 
 
 def workers_of(folder: Path) -> list[int]:

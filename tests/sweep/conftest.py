@@ -13,22 +13,6 @@ ROOT = Path(__file__).resolve().parents[2]
 SHORT = ["phases.control.duration=0.5", "model.n_init=2", "model.k_range=[2, 8]",
          "model.n_clusters=6", "phases.test.duration=1.0"]
 
-MISBEHAVING = '''
-name = "misbehaving"
-step_size = 0.01
-
-[[plants]]
-name = "solver"
-fmu = "misbehaving.fmu"
-outputs = ["y", "z"]
-parameters = { fault = 0, fail_at = 0.5, hang_seconds = 120.0 }
-
-[[phases]]
-name = "train"
-duration = 1.0
-excitation = { type = "schroeder", period = 0.5, n_harmonics = 8, amplitude = 0.5 }
-'''
-
 
 def sweep_file(folder: Path, name: str, body: str, base: str | Path | None = None,
                overrides: list[str] | None = None) -> Path:
@@ -44,9 +28,6 @@ def sweep_file(folder: Path, name: str, body: str, base: str | Path | None = Non
 
 @pytest.fixture(scope="session")
 def misbehaving_folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    from tests.cosim.misbehaving import build_misbehaving_fmu
+    from tests.cosim.misbehaving import misbehaving_scenario_folder
 
-    folder = tmp_path_factory.mktemp("sweep-fmu")
-    build_misbehaving_fmu(folder)
-    (folder / "misbehaving.toml").write_text(MISBEHAVING)
-    return folder
+    return misbehaving_scenario_folder(tmp_path_factory.mktemp("sweep-fmu"))
