@@ -50,6 +50,12 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--plots", metavar="DIR", help="write PNG figures into DIR")
     run.add_argument("--quiet", action="store_true", help="no progress bars")
     run.add_argument("--no-record", action="store_true", help="do not write an MCAP log")
+    run.add_argument("--live", nargs="?", const="", metavar="HOST:PORT",
+                     help="serve the run to Foxglove over its WebSocket protocol while it "
+                          "runs (default 127.0.0.1:8765; port 0 picks a free one)")
+    run.add_argument("--pace", type=float, metavar="FACTOR",
+                     help="hold the run to FACTOR x real time (1 = real time; default: as "
+                          "fast as it runs)")
 
     validate = sub.add_parser(
         "validate", help="check a scenario file without running it",
@@ -145,6 +151,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``crm-cosim`` console script."""
     parser = _build_parser()
     args = parser.parse_args(argv)
+    # the Foxglove SDK's own chatter (a client dropped, a subscription refused) is not
+    # ours to print: the command reports what concerns the user in its own lines
+    import logging
+
+    logging.getLogger("foxglove").addHandler(logging.NullHandler())
+    logging.getLogger("foxglove").propagate = False
     try:
         return _dispatch(args)
     except CrmCosimError as error:

@@ -48,19 +48,41 @@ def run_command(args: Any) -> int:
     if args.plots:  # before the run, so a bad folder costs nothing
 
         output_directory(args.plots, "--plots")
+    live = _start_live_view(args.live) if args.live is not None else None
+    if args.pace is not None and not args.pace > 0:
+        raise UsageError(f"--pace: expected a factor > 0, got {args.pace:g}")
     try:
         result = run_scenario(scenario, args.log, record=not args.no_record, quiet=args.quiet,
-                              plots=args.plots)
+                              plots=args.plots, live=live, pace=args.pace)
     except RunInterrupted as stop:
         ignore_further_interrupts()  # stopping already: print the summary undisturbed
         summary = getattr(stop, "summary", None)
         if summary is not None:
             print(format_summary(summary))
         raise
+    finally:
+        if live is not None:
+            live.stop()
     print(format_summary(result.summary))
     if result.log_path is not None:
         print(f"log: {result.log_path}")
     return 0
+
+
+def _start_live_view(text: str) -> Any:
+    """Start ``--live``'s server (one line and exit 2 when it cannot listen); say where, and
+    warn when it listens beyond this machine."""
+    from crm_cosim.recording.live import LiveView, is_loopback, parse_address
+
+    address = parse_address(text)
+    if not is_loopback(address.host):
+        print(f"crm-cosim: warning: --live {address} listens beyond this machine, and the "
+              "Foxglove protocol has no authentication: anyone who reaches that port can "
+              "watch the run", file=sys.stderr)
+    view = LiveView(address)
+    print(f"crm-cosim: live view on {view.url} (Foxglove: Open connection, Foxglove "
+          "WebSocket)", file=sys.stderr, flush=True)
+    return view
 
 
 def sweep_command(args: Any) -> int:

@@ -11,22 +11,41 @@ writer that is killed leaves a file :func:`crm_cosim.recording.read_log` reads u
 last complete chunk.  The header and ``/run/config`` are flushed to disk when the recorder is
 made, and everything written so far (the plant channels, the initial state) at every phase
 start, so even a crash in the first step leaves a readable file that names the run.
+
+The file is written by the Foxglove SDK's MCAP writer (Rust, on the official ``mcap``
+crate: about 3x the messages per second of the pure-Python ``mcap`` writer, which the
+project keeps for reading, replay and recovery).  Each recorder has its own
+``foxglove.Context``, so recorders in one process never see each other's channels.  A
+:class:`~crm_cosim.recording.live.LiveView` given to the recorder gets every message too.
 """
 
 from __future__ import annotations
 
 import base64
 import json
+import logging
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+import foxglove
 import numpy as np
-from mcap.writer import CompressionType, Writer
+from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 
 from crm_cosim.cosim.protocols import Event, Observer, RunInfo
 from crm_cosim.errors import LogError, RunInterrupted, error_line
 from crm_cosim.recording import schemas
+
+if TYPE_CHECKING:
+    from crm_cosim.recording.live import LiveView
+
+# The SDK reports a sink's failed write to this logger, and carries on; the recorder turns
+# the log file's failure into one LogError line itself (see _LogStream), so the SDK's
+# multi-line report with a Python traceback inside would only repeat it.
+logging.getLogger("foxglove.log_sink_set").setLevel(logging.CRITICAL)
+
+#: topics a viewer that connects late still gets (the set-up, the models, the summary)
+LATCHED_TOPICS = frozenset({"/run/config", "/model", "/metrics"})
 
 #: Uncompressed size at which a chunk is compressed and written; small enough that a killed
 #: writer loses at most a few thousand steps, large enough to compress well.
@@ -39,13 +58,27 @@ def seconds_to_ns(t: float) -> int:
     return max(0, int(t * 1e9 + 0.5))
 
 
+class _Topic:
+    """One topic's writers: the log's channel and, during a live view, the viewer's."""
+
+    __slots__ = ("log", "mirror", "messages")
+
+    def __init__(self, log: Any, mirror: Any) -> None:
+        self.log = log
+        self.mirror = mirror
+        self.messages = 0
+
+
 class _PlantChannel:
     """A plant's channel with its pre-built JSON template (one ``%`` format per step)."""
 
-    __slots__ = ("channel_id", "template", "n_values", "input_names", "output_names")
+    __slots__ = ("log", "mirror", "steps", "template", "n_values", "input_names",
+                 "output_names")
 
-    def __init__(self, channel_id: int, inputs: Sequence[str], outputs: Sequence[str]):
-        self.channel_id = channel_id
+    def __init__(self, topic: _Topic, inputs: Sequence[str], outputs: Sequence[str]):
+        self.log = topic.log
+        self.mirror = topic.mirror
+        self.steps = 0
         self.input_names = tuple(inputs)
         self.output_names = tuple(outputs)
         fields_in = ",".join(f"{schemas.json_key(v)}:%r" for v in inputs)
@@ -63,46 +96,57 @@ class _PlantChannel:
 
 
 class _LogStream:
-    """The log file as the MCAP writer sees it: a failing write (disk full, I/O error)
-    becomes one :class:`LogError` line; later writes are dropped, so finishing a run whose
-    log broke does not fail a second time."""
+    """The log file as the MCAP writer sees it.  A failing write, seek or flush (disk
+    full, I/O error) is remembered and makes the writer stop (it raises into the writer,
+    which then refuses further writes); :meth:`check` turns it into one :class:`LogError`
+    line for the caller, once, so finishing a run whose log broke does not fail again."""
 
     def __init__(self, path: Path) -> None:
         self.path = path
         self._file = open(path, "wb")  # noqa: SIM115 - closed in close()
         self.failed: OSError | None = None
+        self._reported = False
 
-    def _error(self, error: OSError) -> LogError:
-        self.failed = error
-        return LogError(f"writing log file {self.path} failed: "
-                        f"{error.strerror or type(error).__name__}")
+    def _guard(self, call: Any, *args: Any) -> Any:
+        if self.failed is not None:
+            raise self.failed
+        try:
+            return call(*args)
+        except OSError as error:
+            self.failed = error
+            raise
 
     def write(self, data: bytes) -> int:
-        if self.failed is None:
-            try:
-                return self._file.write(data)
-            except OSError as error:
-                raise self._error(error) from None
-        return len(data)
+        return self._guard(self._file.write, data)
+
+    def seek(self, offset: int, whence: int = 0) -> int:
+        return self._guard(self._file.seek, offset, whence)
 
     def tell(self) -> int:
         return self._file.tell()
 
     def flush(self) -> None:
-        if self.failed is None:
-            try:
-                self._file.flush()
-            except OSError as error:
-                raise self._error(error) from None
+        self._guard(self._file.flush)
+
+    def check(self) -> None:
+        """Raise the :class:`LogError` of the first failure, if not raised yet."""
+        if self.failed is not None and not self._reported:
+            self._reported = True
+            raise LogError(f"writing log file {self.path} failed: "
+                           f"{self.failed.strerror or type(self.failed).__name__}")
 
     def close(self) -> None:
         try:
-            self.flush()
+            if self.failed is None:
+                self._file.flush()
+        except OSError as error:
+            self.failed = error
         finally:
             try:
                 self._file.close()
             except OSError:  # the buffered tail could not be written; already reported
                 pass
+        self.check()
 
 
 class MCAPRecorder(Observer):
@@ -113,7 +157,8 @@ class MCAPRecorder(Observer):
     run ended and finishes the file (summary, indexes, footer); with
     ``finish_on_end=False`` the file stays open for late messages (the summary on
     ``/metrics``) until :meth:`close`, which also serves callers that never reached the
-    orchestrator.
+    orchestrator.  With ``path=None`` nothing is written to disk: the recorder then only
+    feeds its ``live`` view (``crm-cosim run --live --no-record``).
 
     Example::
 
@@ -121,28 +166,17 @@ class MCAPRecorder(Observer):
         orchestrator = Orchestrator(plants, 0.001, observers=[recorder])
     """
 
-    def __init__(self, path: str | Path, config: dict[str, Any] | None = None,
+    def __init__(self, path: str | Path | None, config: dict[str, Any] | None = None,
                  chunk_size: int = DEFAULT_CHUNK_SIZE, compression: str = "zstd",
-                 finish_on_end: bool = True) -> None:
-        self.path = Path(path)
+                 finish_on_end: bool = True, live: LiveView | None = None) -> None:
+        self.path = Path(path) if path is not None else None
         self.finish_on_end = finish_on_end
-        blocking = next((folder for folder in reversed(self.path.parents)
-                         if folder.exists() and not folder.is_dir()), None)
-        if blocking is not None:
-            raise LogError(f"cannot create log file {self.path}: {blocking} is a file, not a "
-                           "directory")
-        try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._stream = _LogStream(self.path)
-        except OSError as error:
-            raise LogError(f"cannot create log file {self.path}: "
-                           f"{error.strerror or error}") from None
-        kind = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
-                "none": CompressionType.NONE}[compression]
-        self._writer = Writer(self._stream, chunk_size=chunk_size, compression=kind)
-        self._writer.start(profile="", library="crm-cosim")
-        self._add = self._writer.add_message
-        self._channels: dict[str, int] = {}
+        self.live = live
+        self._context = foxglove.Context()
+        self._stream = self._writer = None
+        if self.path is not None:
+            self._stream, self._writer = self._open(self.path, chunk_size, compression)
+        self._topics: dict[str, _Topic] = {}
         self._plants: dict[str, _PlantChannel] = {}
         self._n_steps = 0
         self._phase: str | None = None
@@ -151,10 +185,29 @@ class MCAPRecorder(Observer):
         self._ended = False
         self._error_logged = False
         self._n_messages = 0
-        self.channel_message_counts: dict[str, int] = {}
         self._write_json("/run/config", 0.0, config or {}, title="crm_cosim.RunConfig")
         self._register("/events", schemas.foxglove_log_schema())
         self.flush()  # a crash in the very first step still leaves a file naming the run
+
+    def _open(self, path: Path, chunk_size: int, compression: str) -> tuple[_LogStream, Any]:
+        blocking = next((folder for folder in reversed(path.parents)
+                         if folder.exists() and not folder.is_dir()), None)
+        if blocking is not None:
+            raise LogError(f"cannot create log file {path}: {blocking} is a file, not a "
+                           "directory")
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            stream = _LogStream(path)
+        except OSError as error:
+            raise LogError(f"cannot create log file {path}: "
+                           f"{error.strerror or error}") from None
+        kind = {"zstd": MCAPCompression.Zstd, "lz4": MCAPCompression.Lz4,
+                "none": None}[compression]
+        # compression in this thread: the CPU cost of a run stays on its own core
+        options = MCAPWriteOptions(compression=kind, chunk_size=chunk_size, profile="",
+                                   compression_threads=0)
+        return stream, foxglove.open_mcap(stream, context=self._context,
+                                          writer_options=options)
 
     @property
     def message_count(self) -> int:
@@ -167,31 +220,45 @@ class MCAPRecorder(Observer):
         return self._closed
 
     # -- channels ------------------------------------------------------------------------
-    def _register(self, topic: str, schema: dict[str, Any], metadata: dict[str, str] | None
-                  = None) -> int:
-        schema_id = self._writer.register_schema(
-            name=schema.get("title", topic), encoding="jsonschema",
-            data=json.dumps(schema).encode())
-        channel_id = self._writer.register_channel(
-            topic=topic, message_encoding="json", schema_id=schema_id, metadata=metadata or {})
-        self._channels[topic] = channel_id
-        self.channel_message_counts[topic] = 0
-        return channel_id
+    @property
+    def channel_message_counts(self) -> dict[str, int]:
+        """Messages written so far per topic (the plant channels count their steps)."""
+        counts = {topic: entry.messages for topic, entry in self._topics.items()}
+        for name, plant in self._plants.items():
+            counts[f"/plant/{name}"] = plant.steps
+        return counts
 
-    def _write_raw(self, topic: str, channel_id: int, t: float, data: bytes) -> None:
+    def _register(self, topic: str, schema: dict[str, Any], metadata: dict[str, str] | None
+                  = None) -> _Topic:
+        record = foxglove.Schema(name=schema.get("title", topic), encoding="jsonschema",
+                                 data=json.dumps(schema).encode())
+        channel = foxglove.Channel(topic, schema=record, message_encoding="json",
+                                   context=self._context, metadata=metadata or {})
+        mirror = None
+        if self.live is not None:
+            mirror = self.live.channel(topic, record, metadata or {},
+                                       latched=topic in LATCHED_TOPICS)
+        entry = self._topics[topic] = _Topic(channel.base.log, mirror)
+        return entry
+
+    def _write_raw(self, entry: _Topic, t: float, data: bytes) -> None:
         ns = seconds_to_ns(t)
-        self._add(channel_id, ns, data, ns)
+        entry.log(data, ns)
+        if entry.mirror is not None:
+            entry.mirror(data, ns)
+        entry.messages += 1
         self._n_messages += 1
-        self.channel_message_counts[topic] += 1
+        if self._stream is not None:
+            self._stream.check()
 
     def _write_json(self, topic: str, t: float, data: dict[str, Any],
                     title: str | None = None) -> None:
         payload = schemas.to_jsonable(data)
-        channel_id = self._channels.get(topic)
-        if channel_id is None:
-            channel_id = self._register(
+        entry = self._topics.get(topic)
+        if entry is None:
+            entry = self._register(
                 topic, schemas.infer_schema(payload, title=title or f"crm_cosim{topic}"))
-        self._write_raw(topic, channel_id, t, schemas.dumps(payload))
+        self._write_raw(entry, t, schemas.dumps(payload))
 
     def write(self, topic: str, t: float, data: dict[str, Any]) -> None:
         """Write one JSON message on ``topic`` at simulation time ``t`` (channel made lazily,
@@ -209,16 +276,21 @@ class MCAPRecorder(Observer):
                         "outputs": json.dumps(list(plant.outputs)),
                         "description": plant.description,
                         "step_size": repr(float(info.step_size))}
-            channel_id = self._register(
+            entry = self._register(
                 topic, schemas.plant_schema(plant.name, plant.inputs, plant.outputs), metadata)
-            self._plants[plant.name] = _PlantChannel(channel_id, plant.inputs, plant.outputs)
+            del self._topics[topic]  # a plant's channel counts its own steps
+            self._plants[plant.name] = _PlantChannel(entry, plant.inputs, plant.outputs)
 
     def flush(self) -> None:
         """Write the chunk in progress and hand everything to the operating system (a
         killed process then loses nothing written so far; a small chunk compresses less,
         so this is called at the run's milestones, not per step)."""
-        if not self._closed:
-            self._writer.flush()
+        if not self._closed and self._writer is not None:
+            try:
+                self._writer.flush()
+            except RuntimeError as error:  # the SDK's report of a failed write
+                self._stream.check()
+                raise LogError(f"writing log file {self.path} failed: {error}") from None
 
     def on_step(self, t: float, plant: str, inputs: np.ndarray, outputs: np.ndarray) -> None:
         channel = self._plants[plant]
@@ -229,9 +301,14 @@ class MCAPRecorder(Observer):
         else:
             data = channel.encode_slow(t, values)
         ns = int(t * 1e9 + 0.5)  # seconds_to_ns, inlined: this runs every step
-        self._add(channel.channel_id, ns, data, ns)
+        channel.log(data, ns)
+        if channel.mirror is not None:
+            channel.mirror(data, ns)
+        channel.steps += 1
         self._t = t
         self._n_steps += 1
+        if self._stream is not None and self._stream.failed is not None:
+            self._stream.check()
 
     def on_record(self, t: float, topic: str, data: dict[str, Any]) -> None:
         if not self._closed:
@@ -275,21 +352,21 @@ class MCAPRecorder(Observer):
         record = {"timestamp": {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000},
                   "level": schemas.LOG_LEVELS.get(level, 0), "message": message,
                   "name": source, "file": "", "line": 0, "phase": phase, "details": details}
-        self._write_raw("/events", self._channels["/events"], t, schemas.dumps(record))
+        self._write_raw(self._topics["/events"], t, schemas.dumps(record))
 
     def write_image(self, topic: str, t: float, data: bytes, image_format: str = "png",
                     frame_id: str = "") -> None:
         """Write one compressed image (e.g. PNG bytes) as ``foxglove.CompressedImage``."""
         if self._closed:
             return
-        channel_id = self._channels.get(topic)
-        if channel_id is None:
-            channel_id = self._register(topic, schemas.foxglove_compressed_image_schema())
+        entry = self._topics.get(topic)
+        if entry is None:
+            entry = self._register(topic, schemas.foxglove_compressed_image_schema())
         ns = seconds_to_ns(t)
         record = {"timestamp": {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000},
                   "frame_id": frame_id, "data": base64.b64encode(data).decode("ascii"),
                   "format": image_format}
-        self._write_raw(topic, channel_id, t, schemas.dumps(record))
+        self._write_raw(entry, t, schemas.dumps(record))
 
     def log_event(self, t: float, level: str, message: str, source: str = "runner",
                   **details: Any) -> None:
@@ -309,9 +386,9 @@ class MCAPRecorder(Observer):
             return
         coefficients = np.asarray(coefficients, dtype=float)
         n_features, n_clusters = coefficients.shape[1:]
-        channel_id = self._channels.get("/crm/state")
-        if channel_id is None:
-            channel_id = self._register(
+        entry = self._topics.get("/crm/state")
+        if entry is None:
+            entry = self._register(
                 "/crm/state", schemas.crm_state_schema(features, n_clusters),
                 {"features": json.dumps(list(features)), "n_clusters": str(n_clusters)})
         # derived data: 7 significant digits (3x faster to format than repr)
@@ -325,7 +402,7 @@ class MCAPRecorder(Observer):
         finite = (np.isfinite(flat).all(axis=1) & np.isfinite(distances)).tolist()
         stamps = np.maximum(np.floor(t * 1e9 + 0.5), 0).astype(np.int64).tolist()
         rows = np.column_stack([t, np.asarray(labels, dtype=float), distances, flat])
-        add = self._add
+        log, mirror = entry.log, entry.mirror
         for ok, ns, row in zip(finite, stamps, rows.tolist(), strict=True):
             row[1] = int(row[1])
             if ok:
@@ -336,9 +413,13 @@ class MCAPRecorder(Observer):
                                       "distance": row[2],
                                       "coefficients": dict(zip(features, values,
                                                                strict=True))})
-            add(channel_id, ns, data, ns)
+            log(data, ns)
+            if mirror is not None:
+                mirror(data, ns)
         self._n_messages += len(t)
-        self.channel_message_counts["/crm/state"] += len(t)
+        entry.messages += len(t)
+        if self._stream is not None:
+            self._stream.check()
 
     def end_run(self, t: float | None = None, error: BaseException | None = None) -> None:
         """Record how the run ended (a ``run_end`` event, and the error); idempotent.  The
@@ -369,7 +450,10 @@ class MCAPRecorder(Observer):
             self.end_run(t, error)
         finally:
             self._closed = True
-            try:
-                self._writer.finish()
-            finally:
-                self._stream.close()
+            if self._writer is not None:
+                try:
+                    self._writer.close()
+                except RuntimeError:  # a failed write, reported by the stream just below
+                    pass
+                finally:
+                    self._stream.close()

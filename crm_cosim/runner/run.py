@@ -33,6 +33,7 @@ from crm_cosim.interrupts import InterruptGate
 from crm_cosim.model.base import is_cluster_model
 from crm_cosim.recording import MCAPRecorder
 from crm_cosim.recording.images import ImageDirectoryRecorder
+from crm_cosim.recording.live import LiveView, Pacer
 from crm_cosim.runner.baseline import start_recording, unforced_baselines
 from crm_cosim.runner.build import (
     ControllerGroup,
@@ -136,36 +137,41 @@ class _Run:
 
 
 def run_scenario(scenario: Scenario, log_path: str | Path | None = None, *, record: bool = True,
-                 quiet: bool = False, plots: str | Path | None = None) -> RunResult:
+                 quiet: bool = False, plots: str | Path | None = None,
+                 live: LiveView | None = None, pace: float | None = None) -> RunResult:
     """Run every phase of a validated scenario; returns the summary.
 
     Raises the run's :class:`CrmCosimError` (the log is finished first, with the error as
     an event); Ctrl-C (SIGINT) stops at the next step and raises :class:`RunInterrupted`.
-    Python warnings raised during a recorded run are written to ``/events``.
+    Python warnings raised during a recorded run are written to ``/events``.  ``live``
+    shows every message of the log to Foxglove viewers as it is written (also without
+    ``record``); ``pace`` holds the run to that multiple of real time.
     """
     sink = WarningsToLog()
     with warnings.catch_warnings():
         warnings.showwarning = sink.show
-        return _run_scenario(scenario, log_path, record, quiet, plots, sink)
+        return _run_scenario(scenario, log_path, record, quiet, plots, sink, live, pace)
 
 
 def _run_scenario(scenario: Scenario, log_path: str | Path | None, record: bool, quiet: bool,
-                  plots: str | Path | None, sink: WarningsToLog) -> RunResult:
+                  plots: str | Path | None, sink: WarningsToLog, live: LiveView | None,
+                  pace: float | None) -> RunResult:
     from crm_cosim.cosim.orchestrator import Orchestrator
 
     wall_start = time.perf_counter()
     info = check_plant_variables(scenario)
-    path = Path(log_path) if log_path else default_log_path(scenario) if record else None
+    path = (Path(log_path) if log_path else default_log_path(scenario)) if record else None
     run = _Run(scenario, path, quiet)
     run.plots = bool(plots)
     observers: list[Observer] = [run.store]
-    if record:
+    if record or live is not None:
         config = {"scenario": scenario.model_dump(mode="json"), "versions": package_versions(),
                   "seeds": scenario.seeds.model_dump(), "command": sys.argv,
                   "started_utc": _dt.datetime.now(_dt.UTC).isoformat(),
                   "fmus": {name: {"path": str(v["path"]), "fmi_version": v["fmi_version"]}
                            for name, v in info.items()}}
-        run.recorder = sink.recorder = MCAPRecorder(path, config=config, finish_on_end=False)
+        run.recorder = sink.recorder = MCAPRecorder(path, config=config, finish_on_end=False,
+                                                    live=live)
         run.crm_writer = ClusterStateWriter(run.recorder, run.store)
         observers += [run.crm_writer, run.recorder]
         for spec in scenario.plants:
@@ -176,6 +182,8 @@ def _run_scenario(scenario: Scenario, log_path: str | Path | None, record: bool,
                     folder, spec.name, str(spec.image_topic), run.recorder,
                     spec.images.frame_id))
         observers += run.image_recorders
+    if pace is not None:
+        observers.append(Pacer(pace, stopping=lambda: run.interrupts.requested))
     show_progress = not quiet and sys.stderr.isatty()
     if show_progress:
         run.progress = ProgressBars()
