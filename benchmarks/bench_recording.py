@@ -1,9 +1,14 @@
-"""Cost of MCAP recording on the reference scenario, measured in one process.
+"""Cost of MCAP recording and of a live view on the reference scenario, in one process.
 
 Runs ``scenarios/lorenz_fixed_point.toml`` end to end (25 s simulated at 0.001 s, 500 MPC
-solves) without and with recording, alternately, ``--repeat`` times each, and prints the
-best wall times, their ratio (goal ≤ 1.5), and the recorder's own throughput (messages
-per second when the logged run is written again from memory).
+solves) unrecorded, recorded, and recorded with a live view that one Foxglove client (a
+separate process) watches, in turn, ``--repeat`` times each, and prints the best CPU
+and wall times and their ratios against the unrecorded run (goals: recorded <= 1.15x,
+live with a client <= 1.3x, CPU time; the server's threads count, the client's process
+does not).  Then the recorder's own throughput: the logged run written again from
+memory through :class:`MCAPRecorder` (the Foxglove SDK's writer), against the same
+messages through the pure-Python ``mcap`` writer that recorded before (goal >= 150 000
+messages/s).
 
     PYTHONPATH=. python benchmarks/bench_recording.py [--repeat 2] [--set KEY=VALUE ...]
 """
@@ -12,19 +17,32 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
 
+import foxglove
 import numpy as np
 from mcap.reader import make_reader
+from mcap.writer import CompressionType, Writer
 
 from crm_cosim.cosim.protocols import PlantInfo, RunInfo
 from crm_cosim.recording import MCAPRecorder, read_log
+from crm_cosim.recording.live import Address, LiveView
 from crm_cosim.runner.run import run_scenario
 from crm_cosim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
+
+CLIENT = """
+import sys
+from tests.runner.foxglove_client import FoxgloveClient
+client = FoxgloveClient(sys.argv[1])
+print(len(client.wait(600).messages))
+"""
 
 
 def rewrite(log_path: Path, target: Path) -> tuple[int, float, float]:
@@ -53,10 +71,56 @@ def rewrite(log_path: Path, target: Path) -> tuple[int, float, float]:
             time.process_time() - cpu)
 
 
+def python_writer(log_path: Path, target: Path) -> tuple[int, float]:
+    """The same messages (bytes and times) through the pure-Python ``mcap`` writer with the
+    recorder's chunking and compression; returns (messages, wall seconds of writing)."""
+    with open(log_path, "rb") as stream:
+        reader = make_reader(stream)
+        summary = reader.get_summary()
+        messages = [(channel.id, message.log_time, message.data)
+                    for _, channel, message in reader.iter_messages(log_time_order=False)]
+    with open(target, "wb") as stream:
+        start = time.perf_counter()
+        writer = Writer(stream, chunk_size=256 * 1024, compression=CompressionType.ZSTD)
+        writer.start(profile="", library="bench")
+        ids = {}
+        for channel in summary.channels.values():
+            schema = summary.schemas[channel.schema_id]
+            schema_id = writer.register_schema(schema.name, schema.encoding, schema.data)
+            ids[channel.id] = writer.register_channel(channel.topic, channel.message_encoding,
+                                                      schema_id, channel.metadata)
+        add = writer.add_message
+        for channel_id, log_time, data in messages:
+            add(ids[channel_id], log_time, data, log_time)
+        writer.finish()
+        return len(messages), time.perf_counter() - start
+
+
 def _messages(path: Path, topic: str) -> list[tuple[float, dict]]:
     with open(path, "rb") as stream:
         return [(message.log_time / 1e9, json.loads(message.data))
                 for _, _, message in make_reader(stream).iter_messages(topics=[topic])]
+
+
+def live_run(scenario, log: Path) -> tuple[float, float, int]:
+    """One recorded run with a live view and one client watching; returns (wall, CPU,
+    messages the client received)."""
+    view = LiveView(Address("127.0.0.1", 0))
+    ready = view.channel("/bench/ready", foxglove.Schema(
+        name="ready", encoding="jsonschema", data=b'{"type":"object"}'), {})
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    client = subprocess.Popen([sys.executable, "-c", CLIENT, view.url], env=env, cwd=ROOT,
+                              stdout=subprocess.PIPE, text=True)
+    while view.subscriptions == 0:  # the client is connected and subscribing
+        assert client.poll() is None, "the benchmark's client failed"
+        time.sleep(0.01)
+    ready(b"{}", 0)
+    start, cpu = time.perf_counter(), time.process_time()
+    run_scenario(scenario, log, record=True, quiet=True, live=view)
+    wall, cpu_time = time.perf_counter() - start, time.process_time() - cpu
+    view.stop(linger=1.0)
+    received = int(client.communicate(timeout=120)[0].strip() or 0)
+    return wall, cpu_time, received
 
 
 def main() -> None:
@@ -66,34 +130,46 @@ def main() -> None:
     args = parser.parse_args()
     scenario = load_scenario(ROOT / "scenarios" / "lorenz_fixed_point.toml",
                              overrides=args.overrides)
-    plain, recorded, plain_cpu, recorded_cpu = [], [], [], []
+    times: dict[str, list[tuple[float, float]]] = {"unrecorded": [], "recorded": [],
+                                                   "live, 1 client": []}
+    received = []
     with tempfile.TemporaryDirectory() as folder:
         log = Path(folder) / "bench.mcap"
         for _ in range(args.repeat):
             start, cpu = time.perf_counter(), time.process_time()
             run_scenario(scenario, record=False, quiet=True)
-            plain.append(time.perf_counter() - start)
-            plain_cpu.append(time.process_time() - cpu)
+            times["unrecorded"].append((time.perf_counter() - start,
+                                        time.process_time() - cpu))
             start, cpu = time.perf_counter(), time.process_time()
             result = run_scenario(scenario, log, record=True, quiet=True)
-            recorded.append(time.perf_counter() - start)
-            recorded_cpu.append(time.process_time() - cpu)
+            times["recorded"].append((time.perf_counter() - start,
+                                      time.process_time() - cpu))
+            wall, cpu_time, got = live_run(scenario, Path(folder) / "live.mcap")
+            times["live, 1 client"].append((wall, cpu_time))
+            received.append(got)
         size = log.stat().st_size
         messages, seconds, cpu_seconds = rewrite(log, Path(folder) / "again.mcap")
+        py_messages, py_seconds = python_writer(log, Path(folder) / "python.mcap")
     solves = result.summary["controllers"]["controller"]["solver"]["solves"]
     print(f"scenario lorenz_fixed_point: {scenario.duration:g} s simulated at "
-          f"{scenario.step_size:g} s, {solves} MPC solves")
-    print(f"  without recording   {min(plain):7.2f} s  (runs: "
-          f"{', '.join(f'{v:.2f}' for v in plain)})")
-    print(f"  with recording      {min(recorded):7.2f} s  (runs: "
-          f"{', '.join(f'{v:.2f}' for v in recorded)})")
-    print(f"  ratio (wall)        {min(recorded) / min(plain):7.3f}   (goal <= 1.5)")
-    print(f"  CPU time            {min(plain_cpu):7.2f} s without, {min(recorded_cpu):.2f} s "
-          f"with recording: ratio {min(recorded_cpu) / min(plain_cpu):.3f}")
+          f"{scenario.step_size:g} s, {solves} MPC solves, best of {args.repeat}")
+    base_wall = min(w for w, _ in times["unrecorded"])
+    base_cpu = min(c for _, c in times["unrecorded"])
+    goals = {"recorded": 1.15, "live, 1 client": 1.3}
+    print(f"  {'':16s} {'wall s':>7s} {'CPU s':>7s} {'CPU ratio':>10s}  goal")
+    for name, values in times.items():
+        wall, cpu = min(w for w, _ in values), min(c for _, c in values)
+        goal = f"<= {goals[name]}" if name in goals else ""
+        print(f"  {name:16s} {wall:7.2f} {cpu:7.2f} {cpu / base_cpu:10.3f}  {goal}"
+              f"   (wall ratio {wall / base_wall:.3f})")
+    print(f"  the live client received {', '.join(map(str, received))} messages "
+          f"(the log has {messages})")
     print(f"  log                 {size / 1e6:7.2f} MB, {messages} messages")
     print(f"  recorder throughput {messages / seconds:9,.0f} messages/s wall, "
-          f"{messages / cpu_seconds:,.0f} messages/s CPU (writing the run again: "
-          f"{seconds:.2f} s wall, {cpu_seconds:.2f} s CPU)")
+          f"{messages / cpu_seconds:,.0f} messages/s CPU (the run written again through "
+          f"MCAPRecorder: {seconds:.2f} s, JSON formatting included; goal >= 150,000)")
+    print(f"  pure-Python mcap    {py_messages / py_seconds:9,.0f} messages/s wall (the same "
+          f"bytes, writing only: {py_seconds:.2f} s)")
 
 
 if __name__ == "__main__":

@@ -17,6 +17,7 @@ nav:
   - Plants as FMUs: fmus.md
   - Closed-loop control: control.md
   - Scenarios, logs and replay: scenarios.md
+  - Watching a run live: live.md
   - Sweeps: sweeps.md
   - The flow plant: plate.md
   - Errors: errors.md

@@ -74,7 +74,7 @@ def package_versions() -> dict[str, str]:
 
     versions = {"crm_cosim": __version__, "python": sys.version.split()[0]}
     for distribution in ("numpy", "scipy", "scikit-learn", "fmpy", "casadi", "mcap",
-                         "networkx", "pydantic"):
+                         "foxglove-sdk", "networkx", "pydantic"):
         try:
             versions[distribution] = metadata.version(distribution)
         except metadata.PackageNotFoundError:

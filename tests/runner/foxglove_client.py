@@ -1,6 +1,6 @@
 """A Foxglove WebSocket client for the tests: the real protocol over a real socket.
 
-It speaks the SDK's subprotocol (``foxglove.sdk.v1``), reads ``serverInfo`` and every
+It offers the SDK's subprotocol (``foxglove.sdk.v1``) and the spec's (``foxglove.websocket.v1``), reads ``serverInfo`` and every
 ``advertise``, subscribes to each channel as it is advertised, and collects the binary
 message frames (opcode 1: subscription id u32, log time u64, payload; little endian) in
 the order they arrive, until the server closes the connection or :meth:`close`.
@@ -21,7 +21,8 @@ from dataclasses import dataclass, field
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
-SUBPROTOCOL = "foxglove.sdk.v1"
+#: the SDK's name for the protocol, and the name older servers (and the spec) give it
+SUBPROTOCOLS = ("foxglove.sdk.v1", "foxglove.websocket.v1")
 MESSAGE_DATA = 0x01
 
 
@@ -58,11 +59,11 @@ class FoxgloveClient:
         self._connected.wait(15)
         if self._failure is not None:
             raise self._failure
-        assert self._socket.subprotocol == SUBPROTOCOL
+        assert self._socket.subprotocol in SUBPROTOCOLS
 
     def _run(self) -> None:
         try:
-            with connect(self.url, subprotocols=[SUBPROTOCOL], max_size=None,
+            with connect(self.url, subprotocols=list(SUBPROTOCOLS), max_size=None,
                          open_timeout=10) as self._socket:
                 self._connected.set()
                 self._receive()
