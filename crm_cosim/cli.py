@@ -26,7 +26,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _scenario_arguments(parser: argparse.ArgumentParser) -> None:
-    """The scenario file and its ``--set`` overrides (``run`` and ``validate``)."""
+    """The scenario file and its ``--set`` overrides (``run``, ``validate``, ``layout``)."""
     parser.add_argument("scenario", help="scenario TOML file (see scenarios/)")
     parser.add_argument("--set", dest="overrides", action="append", default=[],
                         metavar="KEY=VALUE",
@@ -115,6 +115,15 @@ def _build_parser() -> argparse.ArgumentParser:
     info = fmu_sub.add_parser("info", help="list an FMU's variables, FMI version and kinds")
     info.add_argument("fmu", help="path to an .fmu file, or a built-in name")
 
+    layout = sub.add_parser(
+        "layout", help="write a Foxglove layout for a scenario's log",
+        description="Write a Foxglove layout (JSON, for Layouts > Import from file) whose "
+                    "panels show the scenario's plants, cluster label, MPC prediction and "
+                    "target, events, images and summary; for a log or a --live run.")
+    _scenario_arguments(layout)
+    layout.add_argument("--output", metavar="FILE",
+                        help="write the layout into FILE (default: stdout)")
+
     schema = sub.add_parser(
         "schema", help="write the JSON Schema of scenario files (for editors)",
         description="Write the JSON Schema of scenario files, for TOML editors that check "
@@ -133,6 +142,7 @@ def _dispatch(args: argparse.Namespace) -> int:
         return commands.fmu_info_command(args.fmu)
     return {"replay": commands.replay_command, "validate": commands.validate_command,
             "run": commands.run_command, "schema": commands.schema_command,
+            "layout": commands.layout_command,
             "sweep": commands.sweep_command}[args.command](args)
 
 

@@ -1,5 +1,5 @@
 """The CLI's commands (``validate``, ``run``, ``sweep``, ``replay``, ``fmu build``,
-``fmu info``, ``schema``):
+``fmu info``, ``schema``, ``layout``):
 arguments in, a summary printed, an exit code out; the work itself is the runner's and the
 built-in registry's."""
 
@@ -257,4 +257,21 @@ def schema_command(args: Any) -> int:
         raise UsageError(f"--output {args.output}: cannot write the schema: "
                          f"{error.strerror or error}") from None
     print(f"schema: {args.output}")
+    return 0
+
+
+def layout_command(args: Any) -> int:
+    """``crm-cosim layout <file> [--output FILE]``: the scenario's Foxglove layout."""
+    from crm_cosim.runner.layout import foxglove_layout
+
+    text = foxglove_layout(load_scenario(args.scenario, overrides=args.overrides))
+    if args.output is None:
+        sys.stdout.write(text)
+        return 0
+    try:
+        Path(args.output).write_text(text, encoding="utf-8")
+    except OSError as error:
+        raise UsageError(f"--output {args.output}: cannot write the layout: "
+                         f"{error.strerror or error}") from None
+    print(f"layout: {args.output}")
     return 0

@@ -106,7 +106,8 @@ class MPCController:
             # Same keys as an active record, so a log has one schema per topic.
             record.update(active=False, u=u.tolist(),
                           planned=np.zeros((self.mpc.n_p, self.mpc.n_inputs)).tolist(),
-                          predicted=[], cost=None, status="inactive", success=True,
+                          predicted=[], predicted_next=[None] * self.mpc.n_features,
+                          cost=None, status="inactive", success=True,
                           iterations=0, solve_time=0.0, fallback=None)
             self._context.emit_record(self.topic, record)
             return u
@@ -116,7 +117,10 @@ class MPCController:
             z = np.full(self.mpc.n_state, np.nan)
         result = self.mpc.solve(z, reference)
         self.last_result = result
-        record.update(active=True, **result.to_record())
+        # the first predicted step on its own (a flat list: a viewer's message path indexes
+        # one level, /mpc.predicted_next[0], where predicted[1][0] would need two)
+        next_step = result.predicted[1] if len(result.predicted) > 1 else result.predicted[0]
+        record.update(active=True, **result.to_record(), predicted_next=next_step.tolist())
         self._context.emit_record(self.topic, record)
         if result.fallback is not None:
             self.fallbacks += 1
