@@ -4,10 +4,10 @@
 whose panels name the scenario's own topics and fields (``crm-cosim layout``; the shipped
 ``docs/layouts/*.json``).  It has three tabs:
 
-* **Run**: a plot of each plant's outputs and one of its inputs, the vorticity (or any)
-  image of a plant with ``[plants.images]``, the cluster label and the phase as state
-  transitions with the distance to the nearest centroid (a cluster model only), and the
-  ``/events`` log;
+* **Run**: per plant a plot of the outputs the model uses, one of its other outputs and
+  one of its inputs, and the images of a plant with ``[plants.images]`` (the plate's
+  vorticity); the cluster label and the phase as state transitions, with the distance to
+  the nearest centroid (a cluster model only); the ``/events`` log;
 * **Control** (a scenario with controllers): per controller, one plot per model feature
   with the plant's measured output, the MPC's first predicted step and the target point,
   and one plot of the MPC's input against the plant input it drives;
@@ -67,10 +67,10 @@ def plant_io(scenario: Scenario) -> dict[str, tuple[list[str], list[str]]]:
     return io
 
 
-def _plot(title: str, series: list[fl.PlotSeries], y_label: str | None = None) -> fl.PlotPanel:
+def _plot(title: str, series: list[fl.PlotSeries]) -> fl.PlotPanel:
     return fl.PlotPanel(title=title, config=fl.PlotConfig(
         paths=series, show_legend=True, legend_display="floating",
-        show_plot_values_in_legend=True, is_synced=True, y_axis_label=y_label))
+        show_plot_values_in_legend=True, is_synced=True))
 
 
 def _column(*contents: fl.Content, proportions: Sequence[float] | None = None
