@@ -7,7 +7,8 @@ Pipeline of :meth:`ClusterRegressionModel.fit`:
    clusters renumbered by first visit in the training sequence (see ``cluster numbering``);
 3. cluster coefficients ``W`` (T, n·K) by the chosen decomposition (``pinv`` by default);
 4. the polynomial library Θ of ``[W, v]`` (v the normalised input) with a constant, up to
-   ``poly_order``, pruned to its linearly independent columns by QR with column pivoting;
+   ``poly_order``, pruned to its linearly independent columns by QR with column pivoting
+   (for ``pinv`` of a small factor of Θ by default, ``qr_method``; Θ is then never formed);
 5. ``Ẇ`` from the given feature derivatives or by 4th-order finite differences;
 6. the regression ``Ẇ = Θ_m Ξ`` (least squares, STLSQ or Lasso with λ = ``threshold``).
 
@@ -48,6 +49,7 @@ if TYPE_CHECKING:  # networkx is imported only when an analysis is asked for
 
 FORMAT = "crm-cosim/cluster-regression-model"
 FORMAT_VERSION = 1
+QR_METHODS = ("auto", "factored", "full")
 
 
 def default_feature_names(n: int) -> list[str]:
@@ -83,6 +85,14 @@ class ClusterRegressionModel(ClusterModel):
         n_init: k-means restarts (the best inertia is kept).
         optimizer: ``"stlsq"`` (λ = 0 is least squares), ``"lstsq"`` or ``"lasso"``.
         qr_tol: keep library columns whose QR pivot ``|R_jj| >= qr_tol·|R_11|``.
+        qr_method: ``"factored"``: the pivoted QR of the small factor ``R_Φ M`` of
+            ``Θ = Φ M`` (:func:`~crm_cosim.model.library.factored_prune`; Θ is never
+            formed); ``"full"``: the pivoted QR of the whole library (the reference,
+            :func:`~crm_cosim.model.library.qr_prune`); ``"auto"`` (default): factored for
+            ``pinv``, whose library has rank ≤ C(n+m+p, p), full for the others (whose
+            libraries are rank-deficient with near ties: there the two keep different,
+            equally valid columns).  On the reference data both keep the same columns for
+            ``pinv``; the model page says when they can differ in principle.
         n_neighbors: number of centroids used by the ``knn`` decomposition.
         idw_power: exponent of the inverse distance in ``idw``/``knn``.
         lasso_alpha: α of the ``lasso`` decomposition.
@@ -108,7 +118,7 @@ class ClusterRegressionModel(ClusterModel):
                  random_state: int | None = 0, n_init: int = 10, optimizer: str = "stlsq",
                  qr_tol: float = 1e-10, n_neighbors: int = 3, idw_power: float = 2.0,
                  lasso_alpha: float = 1e-3, max_iter: int = 300,
-                 n_threads: int | None = 1) -> None:
+                 n_threads: int | None = 1, qr_method: str = "auto") -> None:
         self.n_clusters = n_clusters
         self.poly_order = poly_order
         self.threshold = threshold
@@ -123,11 +133,12 @@ class ClusterRegressionModel(ClusterModel):
         self.lasso_alpha = lasso_alpha
         self.max_iter = max_iter
         self.n_threads = n_threads
+        self.qr_method = qr_method
 
     # ------------------------------------------------------------------ parameters
     _PARAMS = ("n_clusters", "poly_order", "threshold", "decomposition", "normalize",
                "random_state", "n_init", "optimizer", "qr_tol", "n_neighbors", "idw_power",
-               "lasso_alpha", "max_iter", "n_threads")
+               "lasso_alpha", "max_iter", "n_threads", "qr_method")
 
     def get_params(self, deep: bool = True) -> dict[str, Any]:
         """Hyper-parameters (scikit-learn convention)."""
@@ -160,6 +171,9 @@ class ClusterRegressionModel(ClusterModel):
         if self.decomposition not in decomp.STRATEGIES:
             raise ModelError(f"decomposition must be one of {', '.join(decomp.STRATEGIES)}, "
                              f"got {self.decomposition!r}")
+        if self.qr_method not in QR_METHODS:
+            raise ModelError(f"qr_method must be one of {', '.join(QR_METHODS)}, "
+                             f"got {self.qr_method!r}")
         if self.optimizer not in OPTIMIZERS:
             raise ModelError(f"optimizer must be one of {', '.join(OPTIMIZERS)}, "
                              f"got {self.optimizer!r}")
@@ -240,15 +254,27 @@ class ClusterRegressionModel(ClusterModel):
         full = lib.monomial_exponents(n * K + U.shape[1], self.poly_order)
         self.n_library_terms_ = int(full.shape[0])
         S = np.concatenate([W, Vn], axis=1)
-        Theta = lib.evaluate(full, S)
-        self.kept_columns_ = lib.qr_prune(Theta, self.qr_tol)
+        factored = self.qr_method == "factored" or (self.qr_method == "auto"
+                                                    and decomp.is_linear(self.decomposition))
+        if not factored:
+            self.kept_columns_ = lib.qr_prune(lib.evaluate(full, S), self.qr_tol)
+        else:
+            Z, source, scale = decomp.factors(W, Xn, self.centroids_normalized_,
+                                              self.decomposition)
+            m = Vn.shape[1]
+            self.kept_columns_ = lib.factored_prune(
+                np.concatenate([Z, Vn], axis=1),
+                np.concatenate([source, Z.shape[1] + np.arange(m)]),
+                np.concatenate([scale, np.ones(m)]), full, self.qr_tol)
         if self.kept_columns_.size == 0:
             raise ModelError("the library has no linearly independent column "
                              "(are the features constant?)")
         self.exponents_ = full[self.kept_columns_]
         self.library_terms_ = list(lib.term_names(self.exponents_,
                                                   self.latent_names_ + input_names))
-        self.coefficients_ = fit_coefficients(Theta[:, self.kept_columns_], W_dot,
+        # evaluate() builds every column by the same products, so these are bitwise the
+        # kept columns of the whole library
+        self.coefficients_ = fit_coefficients(lib.evaluate(self.exponents_, S), W_dot,
                                               self.optimizer, self.threshold)
         self._compiled = None
         return self

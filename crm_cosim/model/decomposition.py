@@ -55,10 +55,29 @@ def is_linear(strategy: str) -> bool:
     return strategy == "pinv"
 
 
-def _pinv(Xn: np.ndarray, Cn: np.ndarray) -> np.ndarray:
+def factors(W: np.ndarray, Xn: np.ndarray, Cn: np.ndarray, strategy: str
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Base variables ``Z`` (T, r) and ``source``, ``scale`` (n·K,) with
+    ``W[:, j] = scale[j] · Z[:, source[j]]`` for the coefficients ``W = encode(Xn, Cn, …)``.
+
+    ``pinv``: ``w_{i,k} = x_i · pinv(c_{i,:})_k``, so ``Z`` is the n features.  The other
+    strategies share K weights by all features, so ``Z`` is those K weights.
+    """
+    K, n = Cn.shape
+    if strategy == "pinv":
+        return Xn, np.repeat(np.arange(n), K), _pinv_inverse(Cn).T.ravel()
+    return W[:, :K], np.tile(np.arange(K), n), np.ones(n * K)
+
+
+def _pinv_inverse(Cn: np.ndarray) -> np.ndarray:
+    """(K, n): column ``i`` is pinv of the row vector ``c_{i,:}``, ``c_{i,:}ᵀ / ‖c_{i,:}‖²``
+    (zero if the row is zero)."""
     norms = np.sum(Cn**2, axis=0)  # (n,): ‖c_{i,:}‖²
-    # pinv of the row vector c_{i,:} is c_{i,:}ᵀ / ‖c_{i,:}‖² (zero if the row is zero).
-    inverse = np.divide(Cn, norms, out=np.zeros_like(Cn), where=norms > 0)
+    return np.divide(Cn, norms, out=np.zeros_like(Cn), where=norms > 0)
+
+
+def _pinv(Xn: np.ndarray, Cn: np.ndarray) -> np.ndarray:
+    inverse = _pinv_inverse(Cn)
     return np.concatenate([Xn[:, [i]] * inverse[:, i] for i in range(Cn.shape[1])], axis=1)
 
 

@@ -1,4 +1,10 @@
-"""Polynomial libraries: monomial terms, their names, evaluation and QR pruning."""
+"""Polynomial libraries: monomial terms, their names, evaluation and QR pruning.
+
+Two prunings give the same kept columns: :func:`qr_prune` factorises the whole library Θ
+(the reference), :func:`factored_prune` the small matrix ``R_Φ M`` of a factorisation
+``Θ = Φ M`` when every latent variable is a multiple of one of a few base variables (see
+its docstring, and the model page for when the two can differ in principle).
+"""
 
 from __future__ import annotations
 
@@ -65,14 +71,51 @@ def qr_prune(Theta: np.ndarray, tol: float = 1e-10) -> np.ndarray:
     duplicate columns (many, for decompositions whose weights are shared by all features)
     are dropped before the factorisation; pivoting would never keep both copies anyway.
     """
+    distinct = _distinct_columns(Theta)
+    return np.sort(distinct[_pivoted_keep(Theta[:, distinct], tol)])
+
+
+def factored_prune(Z: np.ndarray, source: np.ndarray, scale: np.ndarray,
+                   exponents: np.ndarray, tol: float = 1e-10) -> np.ndarray:
+    """The columns :func:`qr_prune` keeps of ``Θ = evaluate(exponents, S)``, without Θ.
+
+    For variables ``S[:, j] = scale[j] · Z[:, source[j]]`` (multiples of a few base
+    variables ``Z`` (T, r)), each library column is a multiple of one monomial of ``Z``:
+    ``Θ_j = c_j Φ_{g(j)}`` with ``Φ`` the library of ``Z`` up to the same degree, i.e.
+    ``Θ = Φ M`` with one nonzero ``c_j`` per column of ``M``.  With ``Φ = Q_Φ R_Φ``,
+    ``Θ = Q_Φ (R_Φ M)`` and ``Q_Φ`` has orthonormal columns, so the pivoted QR of the small
+    ``R_Φ M`` (at most C(r+p, p) rows) has the same pivots and ``R`` as that of Θ in exact
+    arithmetic; the same duplicate removal and ``|R_jj| >= tol·|R_11|`` rule are applied
+    to it.  Cost: the library of ``Z`` and one small QR instead of a T × C pivoted QR.
+    """
+    Z = np.asarray(Z, dtype=float)
+    exponents = np.asarray(exponents, dtype=int)
+    source = np.asarray(source, dtype=int)
+    scale = np.asarray(scale, dtype=float)
+    onehot = np.zeros((source.size, Z.shape[1]), dtype=int)
+    onehot[np.arange(source.size), source] = 1
+    base, group = np.unique(exponents @ onehot, axis=0, return_inverse=True)
+    coefficient = np.prod(scale[None, :] ** exponents, axis=1)
+    R = np.linalg.qr(evaluate(base, Z), mode="r")
+    G = R[:, np.ravel(group)] * coefficient
+    distinct = _distinct_columns(G)
+    return np.sort(distinct[_pivoted_keep(G[:, distinct], tol)])
+
+
+def _distinct_columns(A: np.ndarray) -> np.ndarray:
+    """Ascending indices of the first of each set of bitwise-equal columns of ``A``."""
     first: dict[bytes, int] = {}
-    for j in range(Theta.shape[1]):
-        first.setdefault(np.ascontiguousarray(Theta[:, j]).tobytes(), j)
-    distinct = np.array(sorted(first.values()), dtype=int)
-    R, pivots = qr(Theta[:, distinct], mode="r", pivoting=True)
+    for j in range(A.shape[1]):
+        first.setdefault(np.ascontiguousarray(A[:, j]).tobytes(), j)
+    return np.array(sorted(first.values()), dtype=int)
+
+
+def _pivoted_keep(A: np.ndarray, tol: float) -> np.ndarray:
+    """Columns of ``A`` whose pivot of the column-pivoted QR has ``|R_jj| >= tol·|R_11|``."""
+    R, pivots = qr(A, mode="r", pivoting=True)
     diagonal = np.abs(np.diag(R))
     if diagonal.size == 0 or diagonal[0] == 0.0:
         return np.zeros(0, dtype=int)
-    # With fewer samples than columns only min(T, columns) pivots exist.
+    # With fewer rows than columns only min(rows, columns) pivots exist.
     pivots = pivots[: diagonal.size]
-    return np.sort(distinct[pivots[diagonal >= tol * diagonal[0]]])
+    return pivots[diagonal >= tol * diagonal[0]]
