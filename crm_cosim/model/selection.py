@@ -57,10 +57,19 @@ def _kmeans(Xn: np.ndarray, K: int, random_state: int | None, n_init: int):
 
 def f_ratio(Xn: np.ndarray, labels: np.ndarray, centroids: np.ndarray) -> float:
     """``J_i / J_T`` of a partition of the (normalised) data ``Xn``."""
+    return _f_ratio(*_mean_and_total(Xn), Xn.shape[0], labels, centroids)
+
+
+def _mean_and_total(Xn: np.ndarray) -> tuple[np.ndarray, float]:
+    """The mean ``c̄`` and the total variance ``J_T`` (the same for every partition)."""
     mean = Xn.mean(axis=0)
+    return mean, float(np.mean(np.sum((Xn - mean) ** 2, axis=1)))
+
+
+def _f_ratio(mean: np.ndarray, total: float, N: int, labels: np.ndarray,
+             centroids: np.ndarray) -> float:
     sizes = np.bincount(labels, minlength=centroids.shape[0])
-    inter = np.sum(sizes * np.sum((centroids - mean) ** 2, axis=1)) / Xn.shape[0]
-    total = np.mean(np.sum((Xn - mean) ** 2, axis=1))
+    inter = np.sum(sizes * np.sum((centroids - mean) ** 2, axis=1)) / N
     return float(inter / total) if total > 0 else 1.0
 
 
@@ -82,18 +91,24 @@ def cluster_selection(X: np.ndarray, k_values: range | list[int] = range(2, 21),
                       normalize: bool = True, random_state: int | None = 0,
                       n_init: int = 10, n_threads: int | None = 1) -> ClusterSelection:
     """``J_i/J_T``, BIC and inertia for each K in ``k_values`` (``n_threads`` as for the
-    model)."""
+    model).
+
+    Each K runs its own seeded k-means, exactly as a model fitted at that K would (so the
+    curve is the models'); what does not depend on K (the normalisation, the mean and
+    total variance, the thread limit) is done once.
+    """
     Xn = _normalized(X, normalize)
     ks = [int(k) for k in k_values]
     if not ks or min(ks) < 1:
         raise ModelError("k_values must be a non-empty list of integers >= 1")
+    mean, total = _mean_and_total(Xn)
     ratios, bics, inertias = [], [], []
-    for K in ks:
-        with thread_limit(n_threads):
+    with thread_limit(n_threads):
+        for K in ks:
             km = _kmeans(Xn, K, random_state, n_init)
-        ratios.append(f_ratio(Xn, km.labels_, km.cluster_centers_))
-        bics.append(bic(Xn, km.labels_, K))
-        inertias.append(float(km.inertia_))
+            ratios.append(_f_ratio(mean, total, Xn.shape[0], km.labels_, km.cluster_centers_))
+            bics.append(bic(Xn, km.labels_, K))
+            inertias.append(float(km.inertia_))
     return ClusterSelection(ks, ratios, bics, inertias)
 
 

@@ -165,6 +165,7 @@ def test_too_many_clusters():
     ({"optimizer": "adam"}, "optimizer must be one of"),
     ({"threshold": -1.0}, "threshold must be a finite number >= 0"),
     ({"qr_tol": 0.0}, r"qr_tol must be in \(0, 1\)"),
+    ({"qr_method": "svd"}, "qr_method must be one of auto, factored, full"),
 ])
 def test_bad_hyper_parameters(params, message):
     with pytest.raises(ModelError, match=message):
