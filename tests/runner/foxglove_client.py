@@ -1,14 +1,15 @@
 """A Foxglove WebSocket client for the tests: the real protocol over a real socket.
 
-It offers the SDK's subprotocol (``foxglove.sdk.v1``) and the spec's (``foxglove.websocket.v1``), reads ``serverInfo`` and every
-``advertise``, subscribes to each channel as it is advertised, and collects the binary
-message frames (opcode 1: subscription id u32, log time u64, payload; little endian) in
-the order they arrive, until the server closes the connection or :meth:`close`.
+It offers the SDK's subprotocol (``foxglove.sdk.v1``) and the spec's
+(``foxglove.websocket.v1``), reads ``serverInfo`` and every ``advertise``, subscribes to
+each channel as it is advertised, and collects the binary message frames (opcode 1:
+subscription id u32, log time u64, payload; little endian) in the order they arrive,
+until the server closes the connection or :meth:`close`.
 
 It subscribes again when the server answers "Unknown channel ID": foxglove-sdk (0.30.3,
 ``websocket/connected_client.rs``, ``advertise_channels``) sends a new channel's
 advertisement before it enters the client's channel map, so a subscription that arrives
-in between is refused.  The Foxglove app does not retry; see the README's live-view notes.
+in between is refused.  The Foxglove app does not retry (docs/manual/live.md, Limits).
 """
 
 from __future__ import annotations
