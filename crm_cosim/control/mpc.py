@@ -1,10 +1,14 @@
 """Model predictive control over an identified polynomial model (paper Section 2.3).
 
-:class:`ClusterMPC` builds, once, a small single-shooting NLP in CasADi from the arrays of a
+:class:`ClusterMPC` builds, once, a small NLP in CasADi from the arrays of a
 :class:`~crm_cosim.model.dynamics.PolynomialDynamics` (the CRM, SINDYc or DMDc):
 
-* decision variables: the ``n_c`` input moves ``u_0 … u_{n_c-1}``; after ``n_c`` the last
-  move is held up to the prediction horizon ``n_p``;
+* decision variables (``formulation="single_shooting"``): the ``n_c`` input moves
+  ``u_0 … u_{n_c-1}``; after ``n_c`` the last move is held up to the prediction horizon
+  ``n_p``.  With ``formulation="multiple_shooting"`` the predicted states are decision
+  variables too and the model's step is an equality constraint per sample, ordered stage
+  by stage (``u_0, s_1, u_1, s_2, …``) so that the Hessian is block diagonal and the
+  solver's work grows about linearly with ``n_p`` (see :meth:`ClusterMPC._multiple_shooting`);
 * prediction: the model's own discretisation — RK4 with ``rk4_substeps`` sub-steps per
   sample time ``Ts`` for continuous dynamics, ``Ts/dt`` applications of the map for a
   discrete model;
@@ -53,6 +57,8 @@ from crm_cosim.model.dynamics import ControlModel, PolynomialDynamics
 from crm_cosim.timegrid import steps_in
 
 SolverName = Literal["sqp", "ipopt"]
+Formulation = Literal["single_shooting", "multiple_shooting"]
+FORMULATIONS = ("single_shooting", "multiple_shooting")
 FeatureScaling = Literal["none", "minmax"]
 FEATURE_SCALINGS = ("none", "minmax")
 SQP_QP_SOLVERS = ("qrqp", "osqp", "qpoases", "daqp", "proxqp", "hpipm")
@@ -205,9 +211,9 @@ class _Deadline(ca.Callback):
     """SQP iteration callback that asks ``sqpmethod`` to stop once a wall-clock deadline
     has passed (CasADi's SQP has no time cap of its own; IPOPT has ``max_wall_time``)."""
 
-    def __init__(self, n_x: int, n_p: int) -> None:
+    def __init__(self, n_x: int, n_p: int, n_g: int = 0) -> None:
         ca.Callback.__init__(self)
-        self._sizes = {"x": n_x, "lam_x": n_x, "lam_p": n_p, "g": 0, "lam_g": 0, "f": 1}
+        self._sizes = {"x": n_x, "lam_x": n_x, "lam_p": n_p, "g": n_g, "lam_g": n_g, "f": 1}
         self.deadline = math.inf
         self.construct("cluster_mpc_deadline", {})
 
@@ -239,6 +245,8 @@ class _SolverOutcome:
     iterations: int
     moves: np.ndarray | None = None   # (n_c, n_inputs), finite
     lam_x: np.ndarray | None = None   # multipliers for the next warm start
+    states: np.ndarray | None = None  # multiple shooting: (n_p + 1, n_s) planned states
+    lam_g: np.ndarray | None = None   # multiple shooting: the dynamics' multipliers
 
 
 def _one_line(exc: BaseException) -> str:
@@ -253,12 +261,30 @@ def _int_or_zero(value: Any) -> int:
         return 0
 
 
+class _StageCost:
+    """One sample's term of the objective: ``‖C z + d − T_k‖²_Q + ‖u‖²_{R_u} +
+    ‖u − u_before‖²_{R_Δu}`` (features in original units; ``Q`` already scaled)."""
+
+    def __init__(self, C: ca.DM, d: ca.DM, Q: ca.DM, R_u: ca.DM, R_du: ca.DM) -> None:
+        self.C, self.d, self.Q, self.R_u, self.R_du = C, d, Q, R_u, R_du
+
+    def features(self, z: ca.SX) -> ca.SX:
+        return ca.mtimes(self.C, z) + self.d
+
+    def __call__(self, z: ca.SX, u: ca.SX, u_before: ca.SX, target: ca.SX) -> ca.SX:
+        e = self.features(z) - target
+        du = u - u_before
+        return ca.bilin(self.Q, e, e) + ca.bilin(self.R_u, u, u) \
+            + ca.bilin(self.R_du, du, du)
+
+
 @dataclass
 class _Plan:
     """The last planned input sequence and how far into it we are."""
 
     inputs: np.ndarray  # (n_p, n_inputs)
     offset: int = 0
+    states: np.ndarray | None = None  # multiple shooting: (n_p + 1, n_s), row 0 = now
 
 
 @dataclass
@@ -293,6 +319,11 @@ class ClusterMPC:
             training data, ``feature_max_ − feature_min_``, as the authors' objective
             tracks normalised features); the weight actually applied to the original
             units is ``Q_features = S⁻¹ Q S⁻¹``, ``S = diag(feature_range)``.
+        formulation: ``"single_shooting"`` (the inputs are the only decision variables,
+            dense Hessian) or ``"multiple_shooting"`` (the predicted states too, the
+            model's step as equality constraints, a block-diagonal Hessian); the same cost,
+            bounds, caps, warm start and fallback.  See docs/manual/control.md for which
+            is faster where.
     """
 
     model: ControlModel | PolynomialDynamics
@@ -312,6 +343,7 @@ class ClusterMPC:
     jit: bool = False
     solver_options: dict[str, Any] = field(default_factory=dict)
     feature_scaling: FeatureScaling = "none"
+    formulation: Formulation = "single_shooting"
 
     def __post_init__(self) -> None:
         self.dynamics = _as_dynamics(self.model)
@@ -366,6 +398,10 @@ class ClusterMPC:
             raise ControllerError(
                 f"ClusterMPC: unknown feature_scaling {self.feature_scaling!r} (expected "
                 f"'none' or 'minmax')")
+        if self.formulation not in FORMULATIONS:
+            raise ControllerError(
+                f"ClusterMPC: unknown formulation {self.formulation!r} (expected "
+                f"'single_shooting' or 'multiple_shooting')")
         if self.solver not in ("sqp", "ipopt"):
             raise ControllerError(
                 f"ClusterMPC: unknown solver {self.solver!r} (expected 'sqp' or 'ipopt')"
@@ -449,9 +485,7 @@ class ClusterMPC:
         n_p, n_c, n_u, n_f = self.n_p, self.n_c, self.n_inputs, self.n_features
         self._reduction()
         step = self._step_function()
-        C = ca.DM(self._output_map)
-        d = ca.DM(np.asarray(self.dynamics.output_offset, dtype=float))
-        Q, R_u, R_du = ca.DM(self.Q_features), ca.DM(self.R_u), ca.DM(self.R_du)
+        stage = self._stage_cost()
 
         U = ca.SX.sym("U", n_u, n_c)
         z0 = ca.SX.sym("y0", self.n_reduced)
@@ -460,23 +494,73 @@ class ClusterMPC:
 
         z, previous = z0, u_prev
         cost = ca.SX(0.0)
-        features = [ca.mtimes(C, z0) + d]
+        features, states = [stage.features(z0)], [ca.vertcat(z0, u_prev)]
         for k in range(n_p):
             uk = U[:, min(k, n_c - 1)]
             z = step(z, uk)
-            x = ca.mtimes(C, z) + d
-            features.append(x)
-            e = x - T[:, k]
-            du = uk - previous
-            cost += ca.bilin(Q, e, e) + ca.bilin(R_u, uk, uk) + ca.bilin(R_du, du, du)
+            features.append(stage.features(z))
+            states.append(ca.vertcat(z, uk))
+            cost += stage(z, uk, previous, T[:, k])
             previous = uk
         p = ca.vertcat(z0, ca.vec(T), u_prev)
         w = ca.vec(U)
         self._rollout = ca.Function("rollout", [w, p], [ca.horzcat(*features), cost])
-        nlp = {"x": w, "p": p, "f": cost}
-        self._deadline = _Deadline(w.shape[0], p.shape[0]) \
+        # the rolled-out states (n_s, n_p + 1): the multiple-shooting cold start
+        self._trajectory = ca.Function("trajectory", [w, p], [ca.horzcat(*states)])
+        if self.formulation == "multiple_shooting":
+            nlp = self._multiple_shooting(step, stage, p)
+        else:
+            nlp = {"x": w, "p": p, "f": cost}
+            self._u_index = np.arange(n_c * n_u).reshape(n_c, n_u)
+        n_g = nlp["g"].shape[0] if "g" in nlp else 0
+        self._deadline = _Deadline(nlp["x"].shape[0], p.shape[0], n_g) \
             if self.solver == "sqp" and self.max_time is not None else None
         self._solver = self._make_solver(nlp)
+
+    def _stage_cost(self) -> _StageCost:
+        """The one construction of the objective's terms, shared by both formulations."""
+        C = ca.DM(self._output_map)
+        d = ca.DM(np.asarray(self.dynamics.output_offset, dtype=float))
+        return _StageCost(C, d, ca.DM(self.Q_features), ca.DM(self.R_u), ca.DM(self.R_du))
+
+    def _multiple_shooting(self, step: ca.Function, stage: _StageCost,
+                           p: ca.SX) -> dict[str, ca.SX]:
+        """The multiple-shooting NLP over the same parameters ``p`` as single shooting.
+
+        The state is ``s = (y, u_before)``: the reduced state and the input applied
+        before, so that the rate penalty stays inside one stage.  ``s_0`` comes from the
+        parameters; the variables are ``u_0, s_1, u_1, …, s_{n_c-1}, u_{n_c-1}, s_{n_c}, …,
+        s_{n_p}`` (after ``n_c`` a stage has no input: the held one is ``s_k``'s own) and
+        the constraints ``g_k = step(s_k, u_k) − s_{k+1} = 0`` in the same order: the
+        stage-wise layout structure-exploiting QP solvers (``hpipm``) detect.
+        """
+        n_p, n_c, n_u, n_y = self.n_p, self.n_c, self.n_inputs, self.n_reduced
+        n_s = n_y + n_u
+        n_f = self.n_features
+        z0, T, u_prev = p[:n_y], ca.reshape(p[n_y: n_y + n_f * n_p], n_f, n_p), p[-n_u:]
+        s_k = ca.vertcat(z0, u_prev)
+        variables, constraints, cost = [], [], ca.SX(0.0)
+        u_index, s_index, position = [], [], 0
+        for k in range(n_p):
+            if k < n_c:
+                uk = ca.SX.sym(f"u_{k}", n_u)
+                variables.append(uk)
+                u_index.append(np.arange(position, position + n_u))
+                position += n_u
+            else:
+                uk = s_k[n_y:]
+            s_next = ca.SX.sym(f"s_{k + 1}", n_s)
+            variables.append(s_next)
+            s_index.append(np.arange(position, position + n_s))
+            position += n_s
+            constraints.append(ca.vertcat(step(s_k[:n_y], uk), uk) - s_next)
+            cost += stage(s_next[:n_y], uk, s_k[n_y:], T[:, k])
+            s_k = s_next
+        self._u_index = np.array(u_index)    # (n_c, n_u) positions of the moves in x
+        self._s_index = np.array(s_index)    # (n_p, n_s) positions of s_1 … s_{n_p}
+        self._n_s = n_s
+        return {"x": ca.vertcat(*variables), "p": p, "f": cost,
+                "g": ca.vertcat(*constraints)}
 
     def _solver_options(self) -> tuple[str, dict[str, Any]]:
         common: dict[str, Any] = {"print_time": False, "error_on_fail": False}
@@ -504,6 +588,12 @@ class ClusterMPC:
                 "tol_du": 1e-6,
                 "tol_pr": 1e-8,
             }
+            if self.formulation == "multiple_shooting":
+                # The exact, block-diagonal Lagrangian Hessian as it is: clipping each
+                # stage's block (eigen-clip) distorts the step so much that every cold
+                # solve at n_p = 40 stopped in CasADi 3.8.2 (its eigen-decomposition of the
+                # large blocks did not converge); the QP solver handles the indefinite QP
+                options["convexify_strategy"] = "none"
             if self.max_time is not None:
                 options["iteration_callback"] = self._deadline
             plugin = "sqpmethod"
@@ -565,6 +655,7 @@ class ClusterMPC:
             "u_min": self.u_min.tolist(), "u_max": self.u_max.tolist(),
             "rk4_substeps": int(self.rk4_substeps), "map_steps": int(self.map_steps),
             "solver": self.solver, "qp_solver": self.qp_solver,
+            "formulation": self.formulation,
             "max_iter": int(self.max_iter), "max_time": self.max_time,
             "jit": bool(self.jit), "jit_active": bool(self.jit_active),
             "n_state": self.n_state, "n_reduced": self.n_reduced,
@@ -575,6 +666,7 @@ class ClusterMPC:
         """Forget the warm start and the plan; set the previously applied input."""
         self._plan: _Plan | None = None
         self._lam_x: np.ndarray | None = None
+        self._lam_g: np.ndarray | None = None
         u0 = np.zeros(self.n_inputs) if u_prev is None else np.asarray(u_prev, float)
         self.u_prev = np.clip(u0.reshape(self.n_inputs), self.u_min, self.u_max)
 
@@ -634,18 +726,7 @@ class ClusterMPC:
             return self._fallback(z0, T, u_prev, "invalid_state", 0, 0.0)
 
         p = self._parameters(z0, T, u_prev)
-        lbx = np.tile(self.u_min, self.n_c)
-        ubx = np.tile(self.u_max, self.n_c)
-        if self._plan is not None:
-            guess = self._plan.inputs[min(self._plan.offset + 1, self.n_p - 1):]
-            guess = np.concatenate([guess, np.repeat(guess[-1:], self.n_c, axis=0)])
-            x0 = guess[: self.n_c]
-        else:
-            x0 = np.tile(u_prev, (self.n_c, 1))
-        x0 = np.clip(x0, self.u_min, self.u_max).ravel()
-        args: dict[str, Any] = {"x0": x0, "p": p, "lbx": lbx, "ubx": ubx}
-        if self._lam_x is not None:
-            args["lam_x0"] = self._lam_x
+        args = self._solver_arguments(p, u_prev)
         start = time.perf_counter()
         if self._deadline is not None:
             self._deadline.deadline = start + self.max_time
@@ -659,14 +740,51 @@ class ClusterMPC:
         if not success:
             return self._fallback(z0, T, u_prev, status, outcome.iterations, elapsed)
         moves = np.clip(outcome.moves, self.u_min, self.u_max)
-        self._lam_x = outcome.lam_x
+        self._lam_x, self._lam_g = outcome.lam_x, outcome.lam_g
         planned = self._held(moves)
-        self._plan = _Plan(planned)
+        self._plan = _Plan(planned, states=outcome.states)
         X, cost = self._rollout(moves.ravel(), p)
         u = planned[0].copy()
         self.u_prev = u
         return MPCResult(u, planned, np.asarray(X).T, float(cost), status, True,
                          outcome.iterations, elapsed)
+
+    def _solver_arguments(self, p: np.ndarray, u_prev: np.ndarray) -> dict[str, Any]:
+        """Initial guess, bounds and multipliers of one solve: the previous plan shifted
+        by one sample (its states too, for multiple shooting), else the previous input
+        held (and its rolled-out states)."""
+        plan, n_c = self._plan, self.n_c
+        if plan is not None:
+            guess = plan.inputs[min(plan.offset + 1, self.n_p - 1):]
+            guess = np.concatenate([guess, np.repeat(guess[-1:], n_c, axis=0)])
+            moves = guess[:n_c]
+        else:
+            moves = np.tile(u_prev, (n_c, 1))
+        moves = np.clip(moves, self.u_min, self.u_max)
+        if self.formulation == "single_shooting":
+            args: dict[str, Any] = {"x0": moves.ravel(), "p": p,
+                                    "lbx": np.tile(self.u_min, n_c),
+                                    "ubx": np.tile(self.u_max, n_c)}
+            if self._lam_x is not None:
+                args["lam_x0"] = self._lam_x
+            return args
+        size = int(self._s_index[-1, -1]) + 1
+        x0, lbx, ubx = np.zeros(size), np.full(size, -np.inf), np.full(size, np.inf)
+        x0[self._u_index] = moves
+        lbx[self._u_index] = self.u_min
+        ubx[self._u_index] = self.u_max
+        if plan is not None and plan.states is not None:
+            rows = np.minimum(np.arange(plan.offset + 2, plan.offset + 2 + self.n_p), self.n_p)
+            x0[self._s_index] = plan.states[rows]
+        else:
+            x0[self._s_index] = np.asarray(self._trajectory(moves.ravel(), p)).T[1:]
+        args = {"x0": x0, "p": p, "lbx": lbx, "ubx": ubx, "lbg": 0.0, "ubg": 0.0}
+        if self._lam_x is not None:
+            args["lam_x0"] = self._lam_x
+        if self._lam_g is not None:  # the costates shifted by one stage, like the states
+            n_s = self._n_s
+            args["lam_g0"] = np.concatenate([self._lam_g[n_s:], self._lam_g[-n_s:]])
+        return args
 
     def _call_solver(self, args: dict[str, Any]) -> _SolverOutcome:
         """Run the NLP solver and read its statistics; never raises.
@@ -704,15 +822,26 @@ class ClusterMPC:
         if not bool(stats["success"]):
             return _SolverOutcome(status, False, iterations)
         try:
-            moves = np.asarray(solution["x"], dtype=float).reshape(self.n_c, self.n_inputs)
+            x = np.asarray(solution["x"], dtype=float).ravel()
             lam_x = np.asarray(solution["lam_x"], dtype=float).ravel()
+            if x.size != self._u_index.size + (
+                    0 if self.formulation == "single_shooting" else self._s_index.size):
+                raise ValueError(f"x has {x.size} entries")
+            moves = x[self._u_index]
+            states = lam_g = None
+            if self.formulation == "multiple_shooting":
+                s0 = np.concatenate([args["p"][: self.n_reduced], args["p"][-self.n_inputs:]])
+                states = np.vstack([s0, x[self._s_index]])
+                lam_g = np.asarray(solution["lam_g"], dtype=float).ravel()
         except Exception as exc:  # noqa: BLE001 - a solution without the expected arrays
             return _SolverOutcome(f"malformed solution: {_one_line(exc)}", False, iterations)
-        if not np.all(np.isfinite(moves)):
+        if not np.all(np.isfinite(x)):
             return _SolverOutcome("non_finite_solution", False, iterations)
         if not np.all(np.isfinite(lam_x)):
             lam_x = None
-        return _SolverOutcome(status, True, iterations, moves, lam_x)
+        if lam_g is not None and not np.all(np.isfinite(lam_g)):
+            lam_g = None
+        return _SolverOutcome(status, True, iterations, moves, lam_x, states, lam_g)
 
     def _fallback(self, z0: np.ndarray, T: np.ndarray, u_prev: np.ndarray, status: str,
                   iterations: int, elapsed: float) -> MPCResult:
@@ -729,7 +858,7 @@ class ClusterMPC:
             planned = np.tile(u_prev, (self.n_p, 1))
             kind = "previous_input"
         planned = np.clip(planned, self.u_min, self.u_max)
-        self._lam_x = None
+        self._lam_x = self._lam_g = None
         if np.all(np.isfinite(z0)):
             X, cost = self._rollout(
                 planned[: self.n_c].ravel(),
