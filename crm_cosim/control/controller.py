@@ -131,8 +131,8 @@ class MPCController:
 
 
 MPC_OPTIONS = ("n_p", "n_c", "Ts", "Q", "feature_scaling", "R_u", "R_du", "u_min", "u_max",
-               "rk4_substeps", "solver", "qp_solver", "max_iter", "max_time", "jit",
-               "solver_options")
+               "rk4_substeps", "solver", "qp_solver", "formulation", "max_iter", "max_time",
+               "jit", "solver_options")
 
 
 def controller_from_config(model: ControlModel, target: dict[str, Any],

@@ -463,6 +463,12 @@ class ControllerSpec(_Spec):
     u_max: float | list[float] = Field(50.0, description=(
         "Upper input bound (one value, or one per input)."))
     solver: Literal["sqp", "ipopt"] = Field("sqp", description='"sqp" or "ipopt".')
+    formulation: Literal["single_shooting", "multiple_shooting"] = Field(
+        "single_shooting", description=(
+            '"single_shooting" (only the inputs are variables; faster up to n_p of about 40)'
+            ' or "multiple_shooting" (the predicted states too, the model step as '
+            "constraints: the cost per solver iteration grows linearly with n_p; same "
+            "optimum)."))
     max_iter: PositiveInt = Field(50, description="Iteration cap per solve.")
     max_time: PositiveFloat | None = Field(None, description=(
         "Time cap per solve in s (default: none)."))

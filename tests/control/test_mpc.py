@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from crm_cosim import reference as ref
-from crm_cosim.control.mpc import ClusterMPC
+from crm_cosim.control.mpc import FORMULATIONS, ClusterMPC
 from crm_cosim.errors import ControllerError
 from crm_cosim.model.dynamics import PolynomialDynamics
 
@@ -35,12 +35,14 @@ def dyn() -> PolynomialDynamics:
         ({"solver": "fmincon"}, "unknown solver 'fmincon'"),
         ({"qp_solver": "nope"}, "QP solver 'nope' is not available"),
         ({"rk4_substeps": 0}, "rk4_substeps must be an integer >= 1"),
+        ({"formulation": "collocation"}, "unknown formulation 'collocation' (expected "
+         "'single_shooting' or 'multiple_shooting')"),
     ],
 )
 def test_impossible_settings_raise_clear_errors(dyn, options, message):
     with pytest.raises(ControllerError, match="ClusterMPC: ") as info:
         ClusterMPC(dyn, **options)
-    assert message in str(info.value)
+    assert message in str(info.value) and "\n" not in str(info.value)
 
 
 def test_rejects_a_model_without_dynamics():
@@ -163,8 +165,9 @@ def test_target_trajectory_shape_checked(dyn):
     assert result.success
 
 
-def test_max_iter_zero_falls_back_to_previous_input(dyn, test_end_state):
-    mpc = ClusterMPC(dyn, max_iter=0)
+@pytest.mark.parametrize("formulation", FORMULATIONS)
+def test_max_iter_zero_falls_back_to_previous_input(dyn, test_end_state, formulation):
+    mpc = ClusterMPC(dyn, max_iter=0, formulation=formulation)
     mpc.reset(u_prev=[60.0])  # clipped to the bound
     result = mpc.solve(test_end_state, ref.FIXED_POINT)
     assert not result.success and result.fallback == "previous_input"
@@ -172,8 +175,10 @@ def test_max_iter_zero_falls_back_to_previous_input(dyn, test_end_state):
     np.testing.assert_array_equal(result.planned, 50.0)
 
 
-def test_failed_solve_after_success_uses_the_shifted_plan(dyn, test_end_state, monkeypatch):
-    mpc = ClusterMPC(dyn)
+@pytest.mark.parametrize("formulation", FORMULATIONS)
+def test_failed_solve_after_success_uses_the_shifted_plan(dyn, test_end_state, monkeypatch,
+                                                          formulation):
+    mpc = ClusterMPC(dyn, formulation=formulation)
     good = mpc.solve(test_end_state, ref.FIXED_POINT)
     assert good.success
 
@@ -239,13 +244,14 @@ def _stats_raise():
         (None, lambda: {"return_status": "Solve_Succeeded", "iter_count": 3},
          "solver statistics lack 'success'"),
         (None, lambda: {"success": True, "iter_count": "many"}, "unknown"),
-        (lambda **kw: {"x": np.full(10, np.nan), "lam_x": np.zeros(10)},
+        (lambda size: lambda **kw: {"x": np.full(size, np.nan), "lam_x": np.zeros(size),
+                                    "lam_g": np.zeros(size)},
          lambda: {"success": True, "return_status": "Solve_Succeeded"},
          "non_finite_solution"),
-        (lambda **kw: {"lam_x": np.zeros(10)},
+        (lambda size: lambda **kw: {"lam_x": np.zeros(size)},
          lambda: {"success": True, "return_status": "Solve_Succeeded"},
          "malformed solution"),
-        (lambda **kw: {"x": np.zeros(3), "lam_x": np.zeros(10)},
+        (lambda size: lambda **kw: {"x": np.zeros(3), "lam_x": np.zeros(size)},
          lambda: {"success": True, "return_status": "Solve_Succeeded"},
          "malformed solution"),
         (_raise(""), lambda: {"success": False}, "RuntimeError"),
@@ -253,11 +259,14 @@ def _stats_raise():
     ids=["solve and stats raise", "stats raises", "stats not a dict", "no success field",
          "odd iteration count", "NaN solution", "no x", "wrong shape", "empty message"],
 )
+@pytest.mark.parametrize("formulation", FORMULATIONS)
 def test_a_solver_failure_of_any_kind_is_a_fallback(dyn, test_end_state, call, stats,
-                                                     status):
-    mpc = ClusterMPC(dyn)
+                                                     status, formulation):
+    mpc = ClusterMPC(dyn, formulation=formulation)
     good = mpc.solve(test_end_state, ref.FIXED_POINT)
     assert good.success
+    if call is not None and call.__name__ == "<lambda>":  # a solution of the NLP's size
+        call = call(mpc._solver.size1_in(0))
     mpc._solver = _FakeSolver(mpc._solver, call, stats)
     result = mpc.solve(test_end_state, ref.FIXED_POINT)
     if status == "unknown":  # a success whose iteration count is garbage still counts
@@ -288,24 +297,28 @@ def test_long_horizon_solve_from_test_states_never_raises(test_end_state):
         assert isinstance(result.status, str) and result.status
 
 
-def test_non_finite_state_falls_back_without_raising(dyn):
-    mpc = ClusterMPC(dyn)
+@pytest.mark.parametrize("formulation", FORMULATIONS)
+def test_non_finite_state_falls_back_without_raising(dyn, formulation):
+    mpc = ClusterMPC(dyn, formulation=formulation)
     result = mpc.solve(np.array([np.nan, 0.0, 0.0]), ref.FIXED_POINT)
     assert result.status == "invalid_state" and result.fallback == "previous_input"
     assert result.u[0] == 0.0
 
 
+@pytest.mark.parametrize("formulation", FORMULATIONS)
 @pytest.mark.parametrize("solver", ["sqp", "ipopt"])
-def test_time_cap_stops_the_solver_and_falls_back(dyn, test_end_state, solver):
-    uncapped = ClusterMPC(dyn, solver=solver).solve(test_end_state, ref.FIXED_POINT)
+def test_time_cap_stops_the_solver_and_falls_back(dyn, test_end_state, solver, formulation):
+    uncapped = ClusterMPC(dyn, solver=solver, formulation=formulation).solve(
+        test_end_state, ref.FIXED_POINT)
     assert uncapped.success and uncapped.iterations >= 2
-    mpc = ClusterMPC(dyn, solver=solver, max_time=1e-9, max_iter=1000)
+    mpc = ClusterMPC(dyn, solver=solver, max_time=1e-9, max_iter=1000,
+                     formulation=formulation)
     result = mpc.solve(test_end_state, ref.FIXED_POINT)
     assert result.status == "time_cap_exceeded" and result.fallback == "previous_input"
     assert not result.success
     # stopped by the cap (SQP: iteration callback, IPOPT: max_wall_time), not run to the end
     assert result.iterations < uncapped.iterations
-    generous = ClusterMPC(dyn, solver=solver, max_time=10.0)
+    generous = ClusterMPC(dyn, solver=solver, max_time=10.0, formulation=formulation)
     assert generous.solve(test_end_state, ref.FIXED_POINT).success
 
 
@@ -327,8 +340,10 @@ def test_warm_start_is_the_previous_plan_shifted_by_one(dyn, test_end_state):
     assert seen["lam_x0"] is not None
 
 
-def test_fallback_with_a_control_horizon_shorter_than_the_prediction(dyn, test_end_state):
-    mpc = ClusterMPC(dyn, n_p=10, n_c=3)
+@pytest.mark.parametrize("formulation", FORMULATIONS)
+def test_fallback_with_a_control_horizon_shorter_than_the_prediction(dyn, test_end_state,
+                                                                     formulation):
+    mpc = ClusterMPC(dyn, n_p=10, n_c=3, formulation=formulation)
     good = mpc.solve(test_end_state, ref.FIXED_POINT)
     mpc._solver = _Broken(mpc._solver, lambda **kwargs: (_ for _ in ()).throw(
         RuntimeError("forced failure")))
@@ -342,14 +357,15 @@ def test_fallback_with_a_control_horizon_shorter_than_the_prediction(dyn, test_e
     np.testing.assert_allclose(shifted.predicted, X)
 
 
-def test_warm_start_reuses_the_shifted_plan(dyn, test_end_state):
-    mpc = ClusterMPC(dyn)
+@pytest.mark.parametrize("formulation", FORMULATIONS)
+def test_warm_start_reuses_the_shifted_plan(dyn, test_end_state, formulation):
+    mpc = ClusterMPC(dyn, formulation=formulation)
     cold = mpc.solve(test_end_state, ref.FIXED_POINT)
     x = test_end_state
     for _ in range(10):
         x = lorenz_step(x, cold.u[0])
     warm = mpc.solve(x, ref.FIXED_POINT)
-    fresh = ClusterMPC(dyn)
+    fresh = ClusterMPC(dyn, formulation=formulation)
     fresh.reset(cold.u)
     again = fresh.solve(x, ref.FIXED_POINT)
     assert warm.success and again.success
@@ -366,9 +382,10 @@ def test_record_is_json_friendly(dyn, test_end_state):
                            "iterations", "solve_time", "fallback"}
 
 
+@pytest.mark.parametrize("formulation", FORMULATIONS)
 @pytest.mark.parametrize("solver", ["sqp", "ipopt"])
-def test_iteration_cap_is_a_failure_with_fallback(dyn, test_end_state, solver):
-    mpc = ClusterMPC(dyn, solver=solver, max_iter=1)
+def test_iteration_cap_is_a_failure_with_fallback(dyn, test_end_state, solver, formulation):
+    mpc = ClusterMPC(dyn, solver=solver, max_iter=1, formulation=formulation)
     result = mpc.solve(test_end_state, ref.FIXED_POINT)
     assert result.status == "Maximum_Iterations_Exceeded"
     assert not result.success and result.fallback == "previous_input"
