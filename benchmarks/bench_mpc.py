@@ -34,6 +34,14 @@ from crm_cosim.model.dynamics import PolynomialDynamics
 N_P, N_C, TS, R_U, R_DU, U_MAX = 10, 10, 0.01, 1e-3, 1e-3, 50.0
 
 
+def reference_model() -> tuple[ref.LorenzData, ClusterRegressionModel]:
+    """The reference data and the CRM (K = 10, p = 2) fitted on its training phase."""
+    data = ref.lorenz_reference_data()
+    model = ClusterRegressionModel(n_clusters=10).fit(data.X_train, data.U_train,
+                                                      data.t_train)
+    return data, model
+
+
 def closed_loop_states(mpc: ClusterMPC, model: ClusterRegressionModel, x0: np.ndarray,
                        n_samples: int = 500) -> tuple[np.ndarray, np.ndarray]:
     """Features seen by the MPC at each sample of a fixed-point control run, and the
@@ -109,9 +117,7 @@ def main() -> None:
                         help="also time ClusterMPC compiled with the C compiler (slow build)")
     args = parser.parse_args()
 
-    data = ref.lorenz_reference_data()
-    model = ClusterRegressionModel(n_clusters=10).fit(data.X_train, data.U_train,
-                                                      data.t_train)
+    data, model = reference_model()
     options = dict(n_p=N_P, n_c=N_C, Ts=TS, Q=1.0, R_u=R_U, R_du=R_DU, u_min=-U_MAX,
                    u_max=U_MAX)
     sqp = ClusterMPC(model, solver="sqp", **options)

@@ -1,0 +1,91 @@
+"""Solve time of ClusterMPC against the horizon, single against multiple shooting.
+
+The reference CRM (K = 10, p = 2, fitted as in ``bench_mpc.py``) at n_p = n_c = 10, 20,
+40, 80 (Ts = 0.01, sqp with qrqp), both formulations solving the same problems:
+
+* ``cold``: the 40 states spread over the test phase, each solve from a reset MPC (no
+  warm start: the hardest case, the one the horizon study of issue 16 measured);
+* ``loop``: the states of a 5 s fixed-point control run (made once with n_p = 10, as in
+  ``bench_mpc.py``), solved in sequence, each warm-started from its own previous plan.
+
+Printed: median and p99 solve time per horizon and formulation, the ratio MS / SS of the
+medians, the failures (fallbacks), the largest relative difference of the optimal costs,
+and the growth exponent of each (the slope of log median time against log n_p).
+
+Run: ``PYTHONPATH=. python benchmarks/bench_mpc_horizon.py`` (``--loop-states N``,
+``--horizons 10 20 40 80``).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from benchmarks.bench_mpc import TS, closed_loop_states, reference_model
+from crm_cosim import reference as ref
+from crm_cosim.control.mpc import FORMULATIONS, ClusterMPC
+
+SHORT = {"single_shooting": "SS", "multiple_shooting": "MS"}
+
+
+def solve_all(mpc: ClusterMPC, Z: np.ndarray, U_prev: np.ndarray | None,
+              cold: bool) -> tuple[np.ndarray, np.ndarray, int]:
+    """Solve times, costs (NaN for a fallback) and the number of fallbacks."""
+    mpc.reset()
+    times, costs = np.empty(len(Z)), np.empty(len(Z))
+    for k, z in enumerate(Z):
+        if cold:
+            mpc.reset()
+        result = mpc.solve(z, ref.FIXED_POINT,
+                           u_prev=None if U_prev is None else U_prev[k:k + 1])
+        times[k] = result.solve_time
+        costs[k] = result.cost if result.success else np.nan
+    return times, costs, int(np.isnan(costs).sum())
+
+
+def exponent(horizons: list[int], medians: list[float]) -> float:
+    return float(np.polyfit(np.log(horizons), np.log(medians), 1)[0])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--horizons", type=int, nargs="+", default=[10, 20, 40, 80])
+    parser.add_argument("--loop-states", type=int, default=200)
+    args = parser.parse_args()
+
+    data, model = reference_model()
+    cold_Z = model.encode(data.X_test[:: len(data.X_test) // 40][:40])
+    seed = ClusterMPC(model, n_p=10, n_c=10, Ts=TS)
+    X, U_prev = closed_loop_states(seed, model, data.X_test[-1], args.loop_states)
+    cases = {"cold": (cold_Z, None, True), "loop": (model.encode(X), U_prev, False)}
+
+    print(f"CRM K=10, p=2, reduced to {seed.n_reduced} states; sqp/qrqp, Ts={TS}; "
+          f"cold: 40 test-phase states, reset; loop: {len(X)} closed-loop states, warm")
+    print(f"{'case':5s} {'n_p':>4s} {'form':4s} {'median ms':>10s} {'p99 ms':>9s} "
+          f"{'fallbacks':>9s} {'MS/SS':>6s} {'max |dJ|/J':>11s}")
+    medians: dict[tuple[str, str], list[float]] = {}
+    for n_p in args.horizons:
+        mpcs = {f: ClusterMPC(model, n_p=n_p, n_c=n_p, Ts=TS, formulation=f)
+                for f in FORMULATIONS}
+        for case, (Z, previous, cold) in cases.items():
+            results = {f: solve_all(mpc, Z, previous, cold) for f, mpc in mpcs.items()}
+            ss, ms = (results[f][1] for f in FORMULATIONS)
+            both = ~(np.isnan(ss) | np.isnan(ms))
+            gap = float(np.max(np.abs(ms[both] - ss[both]) / np.abs(ss[both]))) \
+                if both.any() else float("nan")
+            ratio = np.median(results["multiple_shooting"][0]) \
+                / np.median(results["single_shooting"][0])
+            for f, (times, _, failed) in results.items():
+                medians.setdefault((case, f), []).append(float(np.median(times)))
+                extra = f"{ratio:6.2f} {gap:11.1e}" if f == "multiple_shooting" else ""
+                print(f"{case:5s} {n_p:4d} {SHORT[f]:4s} {1e3 * np.median(times):10.2f} "
+                      f"{1e3 * np.percentile(times, 99):9.2f} {failed:9d} {extra}",
+                      flush=True)
+    for (case, f), values in medians.items():
+        print(f"growth exponent {case:4s} {SHORT[f]}: "
+              f"{exponent(args.horizons, values):.2f}  (median ~ n_p^k)")
+
+
+if __name__ == "__main__":
+    main()
