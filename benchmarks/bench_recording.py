@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import subprocess
 import sys
@@ -124,6 +125,8 @@ def live_run(scenario, log: Path) -> tuple[float, float, int]:
 
 
 def main() -> None:
+    logging.getLogger("foxglove").addHandler(logging.NullHandler())  # as the CLI does
+    logging.getLogger("foxglove").propagate = False
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=2)
     parser.add_argument("--set", dest="overrides", action="append", default=[])

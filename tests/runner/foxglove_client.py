@@ -17,6 +17,7 @@ from __future__ import annotations
 import json
 import struct
 import threading
+import time
 from dataclasses import dataclass, field
 
 from websockets.exceptions import ConnectionClosed
@@ -25,6 +26,8 @@ from websockets.sync.client import connect
 #: the SDK's name for the protocol, and the name older servers (and the spec) give it
 SUBPROTOCOLS = ("foxglove.sdk.v1", "foxglove.websocket.v1")
 MESSAGE_DATA = 0x01
+#: subscriptions sent again after a refusal, at most (then the topic stays unsubscribed)
+MAX_RETRIES = 50
 
 
 @dataclass
@@ -100,7 +103,10 @@ class FoxgloveClient:
             self._subscribe([channel["id"] for channel in message["channels"]])
         elif op == "status" and message["message"].startswith("Unknown channel ID: "):
             self.refused += 1
-            self._subscribe([int(message["message"].rsplit(" ", 1)[1])])
+            channel_id = int(message["message"].rsplit(" ", 1)[1])
+            if channel_id in self.received.channels and self.refused <= MAX_RETRIES:
+                time.sleep(0.01)
+                self._subscribe([channel_id])
 
     def _subscribe(self, channel_ids: list[int]) -> None:
         new = []
