@@ -88,8 +88,7 @@ class FoxgloveClient:
                 self.first_message.set()
                 if self.stop_after is not None and \
                         len(self.received.messages) >= self.stop_after:
-                    self._socket.close()
-                    return
+                    return  # leaving the ``with`` block closes the connection
         except ConnectionClosed:
             pass
 
