@@ -15,6 +15,7 @@ in between is refused.  The Foxglove app does not retry (docs/manual/live.md, Li
 from __future__ import annotations
 
 import json
+import socket
 import struct
 import threading
 import time
@@ -88,7 +89,10 @@ class FoxgloveClient:
                 self.first_message.set()
                 if self.stop_after is not None and \
                         len(self.received.messages) >= self.stop_after:
-                    return  # leaving the ``with`` block closes the connection
+                    # leave as a closed laptop does: the connection just ends (a
+                    # closing handshake would wait behind the server's queued messages)
+                    self._socket.socket.shutdown(socket.SHUT_RDWR)
+                    return
         except ConnectionClosed:
             pass
 
