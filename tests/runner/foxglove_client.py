@@ -55,6 +55,7 @@ class FoxgloveClient:
         self.stop_after = stop_after  # disconnect after this many messages
         self.received = Received()
         self.refused = 0  # subscriptions the server refused (and that were sent again)
+        self._left = False
         self._subscriptions: dict[int, int] = {}  # subscription id -> channel id
         self.first_message = threading.Event()
         self._connected = threading.Event()
@@ -79,6 +80,8 @@ class FoxgloveClient:
     def _receive(self) -> None:
         try:
             for frame in self._socket:
+                if self._left:
+                    continue
                 if isinstance(frame, str):
                     self._control(json.loads(frame))
                     continue
@@ -90,9 +93,11 @@ class FoxgloveClient:
                 if self.stop_after is not None and \
                         len(self.received.messages) >= self.stop_after:
                     # leave as a closed laptop does: the connection just ends (a
-                    # closing handshake would wait behind the server's queued messages)
+                    # closing handshake would wait behind the server's queued messages);
+                    # what was already buffered is drained, unrecorded, until the end
                     self._socket.socket.shutdown(socket.SHUT_RDWR)
-                    return
+                    self.stop_after = None
+                    self._left = True
         except ConnectionClosed:
             pass
 
