@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -14,6 +15,7 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
+from crm_cosim.recording import read_log
 from crm_cosim.recording.live import (
     Address,
     LiveView,
@@ -241,3 +243,21 @@ def test_pacer_holds_the_steps_to_the_wall_clock() -> None:
     assert time.perf_counter() - start < 0.05
     with pytest.raises(LiveViewError):
         Pacer(0.0)
+
+
+def test_ctrl_c_stops_a_paced_live_run_and_closes_the_viewers(tmp_path: Path) -> None:
+    log = tmp_path / "stopped.mcap"
+    process, url = start_live_run(log, "--pace", "0.5")  # the later --pace wins: slower
+    client = FoxgloveClient(url)
+    assert client.first_message.wait(60)
+    time.sleep(0.5)
+    process.send_signal(signal.SIGINT)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 130, stderr
+    lines = stderr.strip().splitlines()
+    assert lines[-1].startswith("crm-cosim: error: run stopped on request at t=") \
+        and "Traceback" not in stderr, lines
+    received = client.wait(30)  # the server closed the connection
+    logged, _ = log_messages(log)
+    check_against_log(received.by_topic(), logged)
+    assert read_log(log).status == "interrupted"
