@@ -588,6 +588,11 @@ class ClusterMPC:
                 "tol_du": 1e-6,
                 "tol_pr": 1e-8,
             }
+            if self.formulation == "single_shooting":
+                # the eigen-clip's decomposition of the dense Hessian needs more than
+                # CasADi's default 50 iterations at long horizons: at n_p = 80 most solves
+                # stopped in their first iteration without a status (the stats() failure)
+                options["max_iter_eig"] = 1000
             if self.formulation == "multiple_shooting":
                 # The exact, block-diagonal Lagrangian Hessian as it is: clipping each
                 # stage's block (eigen-clip) distorts the step so much that every cold

@@ -282,19 +282,25 @@ def test_a_solver_failure_of_any_kind_is_a_fallback(dyn, test_end_state, call, s
 
 def test_long_horizon_solve_from_test_states_never_raises(test_end_state):
     """The README's ClusterMPC on a fitted CRM with n_p = n_c = 80, from the first 6 of 40
-    states spread over the test phase (under CasADi 3.8.2 the first five solves stop in
-    their first SQP iteration and ``stats()`` raised; the sixth converges)."""
+    states spread over the test phase.  With CasADi's default 50 iterations for the
+    eigen-decomposition of the convexified Hessian, the first five stopped in their first
+    SQP iteration without a status (``stats()`` raised under CasADi 3.8.2); with
+    ``max_iter_eig = 1000`` all six converged here (at least five are required, as the
+    decomposition's iterations may differ between CasADi releases)."""
     from crm_cosim.model.crm import ClusterRegressionModel
 
     data = ref.lorenz_reference_data()
     crm = ClusterRegressionModel(n_clusters=10).fit(data.X_train, data.U_train,
                                                     data.t_train)
     mpc = ClusterMPC(crm, n_p=80, n_c=80, Ts=0.01, max_iter=30)
+    converged = 0
     for x in data.X_test[:: len(data.X_test) // 40][:6]:
         mpc.reset()
         result = mpc.solve(crm.encode(x), ref.FIXED_POINT)
         assert np.all(np.abs(result.u) <= 50.0)
         assert isinstance(result.status, str) and result.status
+        converged += result.success
+    assert converged >= 5
 
 
 @pytest.mark.parametrize("formulation", FORMULATIONS)
