@@ -248,16 +248,7 @@ def schema_command(args: Any) -> int:
     from crm_cosim.scenario.schema import scenario_json_schema
 
     text = json.dumps(scenario_json_schema(), indent=2, ensure_ascii=False) + "\n"
-    if args.output is None:
-        sys.stdout.write(text)
-        return 0
-    try:
-        Path(args.output).write_text(text, encoding="utf-8")
-    except OSError as error:
-        raise UsageError(f"--output {args.output}: cannot write the schema: "
-                         f"{error.strerror or error}") from None
-    print(f"schema: {args.output}")
-    return 0
+    return _write_output(text, args.output, "schema")
 
 
 def layout_command(args: Any) -> int:
@@ -265,13 +256,18 @@ def layout_command(args: Any) -> int:
     from crm_cosim.runner.layout import foxglove_layout
 
     text = foxglove_layout(load_scenario(args.scenario, overrides=args.overrides))
-    if args.output is None:
+    return _write_output(text, args.output, "layout")
+
+
+def _write_output(text: str, output: str | None, what: str) -> int:
+    """A command's document to stdout, or into ``--output`` (one line when it cannot)."""
+    if output is None:
         sys.stdout.write(text)
         return 0
     try:
-        Path(args.output).write_text(text, encoding="utf-8")
+        Path(output).write_text(text, encoding="utf-8")
     except OSError as error:
-        raise UsageError(f"--output {args.output}: cannot write the layout: "
+        raise UsageError(f"--output {output}: cannot write the {what}: "
                          f"{error.strerror or error}") from None
-    print(f"layout: {args.output}")
+    print(f"{what}: {output}")
     return 0
