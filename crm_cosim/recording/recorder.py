@@ -230,6 +230,12 @@ class MCAPRecorder(Observer):
 
     def _register(self, topic: str, schema: dict[str, Any], metadata: dict[str, str] | None
                   = None) -> _Topic:
+        """A JSON channel on ``topic`` (and on the live view), counted in ``_topics``."""
+        entry = self._topics[topic] = self._channel(topic, schema, metadata)
+        return entry
+
+    def _channel(self, topic: str, schema: dict[str, Any],
+                 metadata: dict[str, str] | None) -> _Topic:
         record = foxglove.Schema(name=schema.get("title", topic), encoding="jsonschema",
                                  data=json.dumps(schema).encode())
         channel = foxglove.Channel(topic, schema=record, message_encoding="json",
@@ -238,8 +244,7 @@ class MCAPRecorder(Observer):
         if self.live is not None:
             mirror = self.live.channel(topic, record, metadata or {},
                                        latched=topic in LATCHED_TOPICS)
-        entry = self._topics[topic] = _Topic(channel.base.log, mirror)
-        return entry
+        return _Topic(channel.base.log, mirror)
 
     def _write_raw(self, entry: _Topic, t: float, data: bytes) -> None:
         ns = seconds_to_ns(t)
@@ -276,9 +281,9 @@ class MCAPRecorder(Observer):
                         "outputs": json.dumps(list(plant.outputs)),
                         "description": plant.description,
                         "step_size": repr(float(info.step_size))}
-            entry = self._register(
+            # not in _topics: a plant's channel counts its own steps
+            entry = self._channel(
                 topic, schemas.plant_schema(plant.name, plant.inputs, plant.outputs), metadata)
-            del self._topics[topic]  # a plant's channel counts its own steps
             self._plants[plant.name] = _PlantChannel(entry, plant.inputs, plant.outputs)
 
     def flush(self) -> None:
