@@ -9,6 +9,13 @@
   variables too and the model's step is an equality constraint per sample, ordered stage
   by stage (``u_0, s_1, u_1, s_2, …``) so that the Hessian is block diagonal and the
   solver's work grows about linearly with ``n_p`` (see :meth:`ClusterMPC._multiple_shooting`);
+  ``formulation="auto"`` (the default) picks single shooting below ``n_p = 20`` and
+  multiple shooting from there on;
+* compilation (``jit``): the multiple-shooting NLP is one stage function mapped over the
+  horizon, so its C code stays small whatever ``n_p``; by default it is compiled with the
+  system C compiler (a few seconds, once: the compiled solver is cached on disk, see
+  :mod:`crm_cosim.control.compiled`) and falls back to CasADi's virtual machine when there
+  is no working compiler;
 * prediction: the model's own discretisation — RK4 with ``rk4_substeps`` sub-steps per
   sample time ``Ts`` for continuous dynamics, ``Ts/dt`` applications of the map for a
   discrete model;
@@ -52,13 +59,18 @@ from typing import Any, Literal
 import casadi as ca
 import numpy as np
 
+from crm_cosim.control.compiled import compiled_nlpsol
 from crm_cosim.errors import ControllerError
 from crm_cosim.model.dynamics import ControlModel, PolynomialDynamics
 from crm_cosim.timegrid import steps_in
 
 SolverName = Literal["sqp", "ipopt"]
-Formulation = Literal["single_shooting", "multiple_shooting"]
+Formulation = Literal["auto", "single_shooting", "multiple_shooting"]
 FORMULATIONS = ("single_shooting", "multiple_shooting")
+# "auto" takes multiple shooting from this horizon on: the measured crossover
+# (benchmarks/bench_mpc_horizon.py: at n_p = 10 single shooting is as fast or faster, from
+# n_p = 20 on multiple shooting is faster, compiled or not, warm-started)
+MULTIPLE_SHOOTING_FROM = 20
 FeatureScaling = Literal["none", "minmax"]
 FEATURE_SCALINGS = ("none", "minmax")
 SQP_QP_SOLVERS = ("qrqp", "osqp", "qpoases", "daqp", "proxqp", "hpipm")
@@ -313,6 +325,10 @@ class ClusterMPC:
             too late for a real-time loop) and the fallback applies.
         jit: compile the NLP functions with the system C compiler (falls back to the
             virtual machine, with ``jit_active == False``, if compilation fails).
+            ``None`` (the default) compiles the multiple-shooting NLP (its code does not
+            grow with ``n_p``; the compiled solver is cached on disk and reused by any MPC
+            of the same model and settings) and not the single-shooting one (unrolled over
+            the horizon, it takes minutes to compile at n_p = 40).
         solver_options: extra options merged into the CasADi ``nlpsol`` options.
         feature_scaling: ``"none"`` (the tracking error in the features' own units) or
             ``"minmax"`` (each feature's error divided by its range over the model's
@@ -320,10 +336,11 @@ class ClusterMPC:
             tracks normalised features); the weight actually applied to the original
             units is ``Q_features = S⁻¹ Q S⁻¹``, ``S = diag(feature_range)``.
         formulation: ``"single_shooting"`` (the inputs are the only decision variables,
-            dense Hessian) or ``"multiple_shooting"`` (the predicted states too, the
-            model's step as equality constraints, a block-diagonal Hessian); the same cost,
-            bounds, caps, warm start and fallback.  See docs/manual/control.md for which
-            is faster where.
+            dense Hessian), ``"multiple_shooting"`` (the predicted states too, the
+            model's step as equality constraints, a block-diagonal Hessian) or ``"auto"``
+            (single shooting for ``n_p < 20``, multiple shooting from 20 on: the faster of
+            the two where it is faster); the same cost, bounds, caps, warm start and
+            fallback.  The attribute holds the formulation in use after construction.
     """
 
     model: ControlModel | PolynomialDynamics
@@ -340,10 +357,10 @@ class ClusterMPC:
     qp_solver: str = "qrqp"
     max_iter: int = 100
     max_time: float | None = None
-    jit: bool = False
+    jit: bool | None = None
     solver_options: dict[str, Any] = field(default_factory=dict)
     feature_scaling: FeatureScaling = "none"
-    formulation: Formulation = "single_shooting"
+    formulation: Formulation = "auto"
 
     def __post_init__(self) -> None:
         self.dynamics = _as_dynamics(self.model)
@@ -398,10 +415,18 @@ class ClusterMPC:
             raise ControllerError(
                 f"ClusterMPC: unknown feature_scaling {self.feature_scaling!r} (expected "
                 f"'none' or 'minmax')")
+        if self.formulation == "auto":
+            self.formulation = "multiple_shooting" if self.n_p >= MULTIPLE_SHOOTING_FROM \
+                else "single_shooting"
         if self.formulation not in FORMULATIONS:
             raise ControllerError(
-                f"ClusterMPC: unknown formulation {self.formulation!r} (expected "
+                f"ClusterMPC: unknown formulation {self.formulation!r} (expected 'auto', "
                 f"'single_shooting' or 'multiple_shooting')")
+        if self.jit is None:
+            self.jit = self.formulation == "multiple_shooting"
+        if not isinstance(self.jit, bool | np.bool_):
+            raise ControllerError(f"ClusterMPC: jit must be true, false or None, got {self.jit!r}")
+        self.jit = bool(self.jit)
         if self.solver not in ("sqp", "ipopt"):
             raise ControllerError(
                 f"ClusterMPC: unknown solver {self.solver!r} (expected 'sqp' or 'ipopt')"
@@ -524,8 +549,8 @@ class ClusterMPC:
         return _StageCost(C, d, ca.DM(self.Q_features), ca.DM(self.R_u), ca.DM(self.R_du))
 
     def _multiple_shooting(self, step: ca.Function, stage: _StageCost,
-                           p: ca.SX) -> dict[str, ca.SX]:
-        """The multiple-shooting NLP over the same parameters ``p`` as single shooting.
+                           p_sx: ca.SX) -> dict[str, ca.MX]:
+        """The multiple-shooting NLP over the same parameters as single shooting.
 
         The state is ``s = (y, u_before)``: the reduced state and the input applied
         before, so that the rate penalty stays inside one stage.  ``s_0`` comes from the
@@ -533,34 +558,40 @@ class ClusterMPC:
         s_{n_p}`` (after ``n_c`` a stage has no input: the held one is ``s_k``'s own) and
         the constraints ``g_k = step(s_k, u_k) − s_{k+1} = 0`` in the same order: the
         stage-wise layout structure-exploiting QP solvers (``hpipm``) detect.
+
+        One stage, ``(s_k, u_k, s_{k+1}, T_k) → (g_k, cost_k)``, is an SX function mapped
+        over the horizon in an MX graph: the NLP's code (and its compile time) is one
+        stage's, whatever ``n_p``; uncompiled, the solver expands it back into SX.
         """
         n_p, n_c, n_u, n_y = self.n_p, self.n_c, self.n_inputs, self.n_reduced
-        n_s = n_y + n_u
-        n_f = self.n_features
-        z0, T, u_prev = p[:n_y], ca.reshape(p[n_y: n_y + n_f * n_p], n_f, n_p), p[-n_u:]
-        s_k = ca.vertcat(z0, u_prev)
-        variables, constraints, cost = [], [], ca.SX(0.0)
-        u_index, s_index, position = [], [], 0
-        for k in range(n_p):
-            if k < n_c:
-                uk = ca.SX.sym(f"u_{k}", n_u)
-                variables.append(uk)
-                u_index.append(np.arange(position, position + n_u))
-                position += n_u
-            else:
-                uk = s_k[n_y:]
-            s_next = ca.SX.sym(f"s_{k + 1}", n_s)
-            variables.append(s_next)
-            s_index.append(np.arange(position, position + n_s))
-            position += n_s
-            constraints.append(ca.vertcat(step(s_k[:n_y], uk), uk) - s_next)
-            cost += stage(s_next[:n_y], uk, s_k[n_y:], T[:, k])
-            s_k = s_next
+        n_s, n_f = n_y + n_u, self.n_features
+        s_k, u_k = ca.SX.sym("s", n_s), ca.SX.sym("u", n_u)
+        s_next, target = ca.SX.sym("s_next", n_s), ca.SX.sym("T", n_f)
+        one_stage = ca.Function(
+            "stage", [s_k, u_k, s_next, target],
+            [ca.vertcat(step(s_k[:n_y], u_k), u_k) - s_next,
+             stage(s_next[:n_y], u_k, s_k[n_y:], target)])
+
+        p = ca.MX.sym("p", p_sx.shape[0])
+        z0, u_prev = p[:n_y], p[p_sx.shape[0] - n_u:]
+        T = ca.reshape(p[n_y: n_y + n_f * n_p], n_f, n_p)
+        x = ca.MX.sym("x", n_c * (n_u + n_s) + (n_p - n_c) * n_s)
+        moving = ca.reshape(x[: n_c * (n_u + n_s)], n_u + n_s, n_c)
+        S = ca.horzcat(moving[n_u:, :],
+                       ca.reshape(x[n_c * (n_u + n_s):], n_s, n_p - n_c))  # s_1 … s_{n_p}
+        S_before = ca.horzcat(ca.vertcat(z0, u_prev), S[:, : n_p - 1])   # s_0 … s_{n_p-1}
+        U = ca.horzcat(moving[:n_u, :], S_before[n_y:, n_c:])            # u_0 … u_{n_p-1}
+        gaps, costs = one_stage.map(n_p)(S_before, U, S, T)
+
+        block = n_u + n_s
+        u_index = [np.arange(k * block, k * block + n_u) for k in range(n_c)]
+        s_index = [np.arange(k * block + n_u, (k + 1) * block) for k in range(n_c)]
+        s_index += [np.arange(n_c * block + j * n_s, n_c * block + (j + 1) * n_s)
+                    for j in range(n_p - n_c)]
         self._u_index = np.array(u_index)    # (n_c, n_u) positions of the moves in x
         self._s_index = np.array(s_index)    # (n_p, n_s) positions of s_1 … s_{n_p}
         self._n_s = n_s
-        return {"x": ca.vertcat(*variables), "p": p, "f": cost,
-                "g": ca.vertcat(*constraints)}
+        return {"x": x, "p": p, "f": ca.sum2(costs), "g": ca.vec(gaps)}
 
     def _solver_options(self) -> tuple[str, dict[str, Any]]:
         common: dict[str, Any] = {"print_time": False, "error_on_fail": False}
@@ -621,25 +652,17 @@ class ClusterMPC:
                 options[key] = value
         return plugin, options
 
-    def _make_solver(self, nlp: dict[str, ca.SX]) -> ca.Function:
+    def _make_solver(self, nlp: dict[str, Any]) -> ca.Function:
         plugin, options = self._solver_options()
         if self.jit:
-            jit_options = {
-                **options,
-                "jit": True,
-                "compiler": "shell",
-                "jit_options": {"flags": ["-O2"], "verbose": False},
-                "jit_cleanup": True,
-            }
             try:
-                solver = ca.nlpsol("cluster_mpc", plugin, nlp, jit_options)
-                # Compilation happens lazily: force it now so a broken compiler falls back.
-                solver(x0=np.zeros(nlp["x"].shape[0]), p=np.zeros(nlp["p"].shape[0]),
-                       lbx=-1.0, ubx=1.0)
+                solver = compiled_nlpsol("cluster_mpc", plugin, nlp, options)
                 self.jit_active = True
                 return solver
             except RuntimeError:
                 self.jit_active = False
+        if self.formulation == "multiple_shooting":
+            options = {"expand": True, **options}  # the mapped stages back into SX: faster
         try:
             return ca.nlpsol("cluster_mpc", plugin, nlp, options)
         except RuntimeError as exc:

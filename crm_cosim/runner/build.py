@@ -150,7 +150,7 @@ def build_controller(name: str, spec: ControllerSpec, model: Any, model_spec: Mo
     mpc = {"n_p": spec.n_p, "n_c": spec.n_c, "Ts": spec.period, "Q": spec.Q,
            "feature_scaling": spec.feature_scaling, "R_u": spec.R_u,
            "R_du": spec.R_du, "u_min": spec.u_min, "u_max": spec.u_max,
-           "solver": spec.solver, "formulation": spec.formulation,
+           "solver": spec.solver, "formulation": spec.formulation, "jit": spec.jit,
            "max_iter": spec.max_iter, "max_time": spec.max_time,
            "rk4_substeps": spec.rk4_substeps, "solver_options": spec.solver_options}
     return controller_from_config(model, target, mpc, analysis=analysis,

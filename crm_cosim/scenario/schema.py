@@ -463,12 +463,18 @@ class ControllerSpec(_Spec):
     u_max: float | list[float] = Field(50.0, description=(
         "Upper input bound (one value, or one per input)."))
     solver: Literal["sqp", "ipopt"] = Field("sqp", description='"sqp" or "ipopt".')
-    formulation: Literal["single_shooting", "multiple_shooting"] = Field(
-        "single_shooting", description=(
-            '"single_shooting" (only the inputs are variables; faster up to n_p of about 40)'
-            ' or "multiple_shooting" (the predicted states too, the model step as '
-            "constraints: the cost per solver iteration grows linearly with n_p; same "
-            "optimum)."))
+    formulation: Literal["auto", "single_shooting", "multiple_shooting"] = Field(
+        "auto", description=(
+            '"single_shooting" (only the inputs are variables, a dense Hessian), '
+            '"multiple_shooting" (the predicted states too, the model step as constraints: '
+            'the cost grows about linearly with n_p; same optimum) or "auto" (single '
+            "shooting below n_p = 20, multiple shooting from 20 on: the faster of the two "
+            "there)."))
+    jit: bool | None = Field(None, description=(
+        "Compile the controller's NLP with the system C compiler (default: for multiple "
+        "shooting, a few seconds once, then cached in $CRM_COSIM_CACHE_DIR/mpc; false: "
+        "CasADi's virtual machine). Without a working compiler it falls back to the "
+        "virtual machine."))
     max_iter: PositiveInt = Field(50, description="Iteration cap per solve.")
     max_time: PositiveFloat | None = Field(None, description=(
         "Time cap per solve in s (default: none)."))

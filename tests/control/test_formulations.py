@@ -5,6 +5,9 @@ The caps, fallback and failure statuses of both formulations are tested in
 
 from __future__ import annotations
 
+import os
+import shutil
+
 import numpy as np
 import pytest
 
@@ -96,9 +99,102 @@ def test_multiple_shooting_cold_start_is_the_rollout_of_the_held_input(test_end_
 
 
 def test_formulation_is_recorded_in_the_config():
-    mpc = ClusterMPC(lorenz_dynamics(), formulation="multiple_shooting")
+    mpc = ClusterMPC(lorenz_dynamics(), formulation="multiple_shooting", jit=False)
     assert mpc.config()["formulation"] == "multiple_shooting"
     assert ClusterMPC(lorenz_dynamics()).config()["formulation"] == "single_shooting"
+
+
+@pytest.mark.parametrize(("n_p", "formulation", "jit"),
+                         [(10, "single_shooting", False), (19, "single_shooting", False),
+                          (20, "multiple_shooting", True)])
+def test_auto_takes_multiple_shooting_from_n_p_20_and_compiles_only_it(
+        monkeypatch, n_p, formulation, jit):
+    """The default: the faster formulation for the horizon (bench_mpc_horizon.py), and
+    compiling only where the code does not grow with n_p."""
+    monkeypatch.setattr(ClusterMPC, "_make_solver", lambda self, nlp: None)
+    mpc = ClusterMPC(lorenz_dynamics(), n_p=n_p)
+    assert (mpc.formulation, mpc.jit) == (formulation, jit)
+    assert mpc.config()["formulation"] == formulation
+    assert ClusterMPC(lorenz_dynamics(), n_p=n_p, jit=False).jit is False
+
+
+needs_compiler = pytest.mark.skipif(
+    shutil.which("gcc") is None, reason="no C compiler (gcc) for CasADi's shell compiler")
+
+
+@pytest.fixture()
+def solver_builds(monkeypatch, tmp_path):
+    """An empty compiled-solver cache, and the list of the plugins compiled into it."""
+    import casadi
+
+    monkeypatch.setenv("CRM_COSIM_CACHE_DIR", str(tmp_path))
+    original, compiled = casadi.nlpsol, []
+
+    def counting(name, plugin, nlp, options):
+        if options.get("jit"):
+            compiled.append(plugin)
+        return original(name, plugin, nlp, options)
+
+    monkeypatch.setattr(casadi, "nlpsol", counting)
+    return compiled
+
+
+@needs_compiler
+def test_compiled_multiple_shooting_is_cached_and_plans_as_the_interpreted(
+        reference_crm, solver_builds, tmp_path):
+    crm, Z = reference_crm
+    options = {"n_p": 20, "Ts": 0.01, "formulation": "multiple_shooting"}
+    interpreted = ClusterMPC(crm, jit=False, **options)
+    first = ClusterMPC(crm, **options)
+    assert first.jit_active and solver_builds == ["sqpmethod"]
+    cached = list((tmp_path / "mpc").glob("*.casadi"))
+    assert len(cached) == 1
+    again = ClusterMPC(crm, **options)
+    assert again.jit_active and solver_builds == ["sqpmethod"]  # loaded, not compiled
+    for z in Z[::10]:
+        results = [mpc.solve(z, ref.FIXED_POINT) for mpc in (interpreted, first, again)]
+        assert all(r.success for r in results)
+        # compiled and interpreted code round differently: the same optimum, not the bits
+        assert results[1].cost == pytest.approx(results[0].cost, rel=1e-9)
+        np.testing.assert_allclose(results[1].planned, results[0].planned, atol=1e-6)
+        np.testing.assert_array_equal(results[2].planned, results[1].planned)
+    # another model is another solver; a damaged file is compiled again and replaced
+    ClusterMPC(crm, R_u=2e-3, **options)
+    assert solver_builds == ["sqpmethod"] * 2
+    cached[0].write_bytes(b"not a casadi file")
+    repaired = ClusterMPC(crm, **options)
+    assert repaired.jit_active and solver_builds == ["sqpmethod"] * 3
+    assert cached[0].stat().st_size > 1000
+    assert repaired.solve(Z[0], ref.FIXED_POINT).success
+
+
+@needs_compiler
+def test_a_time_capped_or_uncacheable_compiled_solver_still_runs(solver_builds, tmp_path,
+                                                                  test_end_state):
+    """The time cap's Python callback cannot be saved: compiled, not cached.  A cache
+    folder that cannot be written costs only the next compile."""
+    capped = ClusterMPC(lorenz_dynamics(), n_p=6, formulation="multiple_shooting",
+                        max_time=1.0)
+    assert capped.jit_active and not list(tmp_path.rglob("*.casadi"))
+    assert capped.solve(test_end_state, ref.FIXED_POINT).success
+    (tmp_path / "mpc").write_text("a file where the folder should be")
+    blocked = ClusterMPC(lorenz_dynamics(), n_p=6, formulation="multiple_shooting")
+    assert blocked.jit_active and solver_builds == ["sqpmethod"] * 2
+    assert blocked.solve(test_end_state, ref.FIXED_POINT).success
+
+
+def test_the_cache_keeps_the_most_recently_used_solvers(monkeypatch, tmp_path):
+    from crm_cosim.control import compiled
+
+    monkeypatch.setattr(compiled, "KEEP", 2)
+    for age, name in enumerate(["newest", "middle", "oldest"]):
+        path = tmp_path / f"{name}.casadi"
+        path.write_text(name)
+        os.utime(path, (1e9 - age * 100, 1e9 - age * 100))
+    (tmp_path / "other.txt").write_text("not ours")
+    compiled._prune(tmp_path)
+    assert sorted(f.name for f in tmp_path.iterdir()) == \
+        ["middle.casadi", "newest.casadi", "other.txt"]
 
 
 def test_scenario_key_reaches_the_mpc(monkeypatch):

@@ -36,7 +36,8 @@ def dyn() -> PolynomialDynamics:
         ({"qp_solver": "nope"}, "QP solver 'nope' is not available"),
         ({"rk4_substeps": 0}, "rk4_substeps must be an integer >= 1"),
         ({"formulation": "collocation"}, "unknown formulation 'collocation' (expected "
-         "'single_shooting' or 'multiple_shooting')"),
+         "'auto', 'single_shooting' or 'multiple_shooting')"),
+        ({"jit": "yes"}, "jit must be true, false or None, got 'yes'"),
     ],
 )
 def test_impossible_settings_raise_clear_errors(dyn, options, message):
@@ -398,8 +399,12 @@ def test_iteration_cap_is_a_failure_with_fallback(dyn, test_end_state, solver, f
     assert result.iterations == 1
 
 
-def test_jit_falls_back_to_the_virtual_machine_when_compilation_fails(dyn, monkeypatch):
+@pytest.mark.parametrize("formulation", FORMULATIONS)
+def test_jit_falls_back_to_the_virtual_machine_when_compilation_fails(dyn, monkeypatch,
+                                                                      tmp_path, formulation):
     import casadi
+
+    monkeypatch.setenv("CRM_COSIM_CACHE_DIR", str(tmp_path))  # no compiled solver to load
 
     original = casadi.nlpsol
     attempts = []
@@ -411,8 +416,9 @@ def test_jit_falls_back_to_the_virtual_machine_when_compilation_fails(dyn, monke
         return original(name, plugin, nlp, options)
 
     monkeypatch.setattr(casadi, "nlpsol", no_compiler)
-    mpc = ClusterMPC(dyn, jit=True)
+    mpc = ClusterMPC(dyn, jit=True, formulation=formulation)
     assert attempts == ["sqpmethod"] and not mpc.jit_active
+    assert not list(tmp_path.rglob("*.casadi"))
     assert mpc.solve(np.array([-3.0, 5.0, 20.0]), ref.FIXED_POINT).success
 
 
