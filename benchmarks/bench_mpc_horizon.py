@@ -1,16 +1,21 @@
 """Solve time of ClusterMPC against the horizon, single against multiple shooting.
 
 The reference CRM (K = 10, p = 2, fitted as in ``bench_mpc.py``) at n_p = n_c = 10, 20,
-40, 80 (Ts = 0.01, sqp with qrqp), both formulations solving the same problems:
+40, 80 (Ts = 0.01, sqp with qrqp), three solvers on the same problems: single shooting
+(SS, CasADi's virtual machine, the formulation below n_p = 20), multiple shooting compiled
+(MS, the default from n_p = 20: the mapped stage compiled by gcc, into an empty cache so
+that the compile is timed) and multiple shooting interpreted (MSvm, ``jit=False``: what a
+machine without a C compiler gets):
 
 * ``cold``: the 40 states spread over the test phase, each solve from a reset MPC (no
   warm start: the hardest case, the one the horizon study of issue 16 measured);
 * ``loop``: the states of a 5 s fixed-point control run (made once with n_p = 10, as in
   ``bench_mpc.py``), solved in sequence, each warm-started from its own previous plan.
 
-Printed: median and p99 solve time per horizon and formulation, the ratio MS / SS of the
-medians, the failures (fallbacks), the largest relative difference of the optimal costs,
-and the growth exponent of each (the slope of log median time against log n_p).
+Printed: median and p99 solve time per horizon and solver, the ratio to SS of the medians,
+the failures (fallbacks), the largest relative difference of the optimal costs to SS's,
+the growth exponent of each (the slope of log median time against log n_p), and the time
+to build each MS solver: compiling it, then loading it from the cache.
 
 Run: ``PYTHONPATH=. python benchmarks/bench_mpc_horizon.py`` (``--loop-states N``,
 ``--horizons 10 20 40 80``).
@@ -19,14 +24,19 @@ Run: ``PYTHONPATH=. python benchmarks/bench_mpc_horizon.py`` (``--loop-states N`
 from __future__ import annotations
 
 import argparse
+import os
+import tempfile
+import time
 
 import numpy as np
 
 from benchmarks.bench_mpc import TS, closed_loop_states, reference_model
 from crm_cosim import reference as ref
-from crm_cosim.control.mpc import FORMULATIONS, ClusterMPC
+from crm_cosim.control.mpc import ClusterMPC
 
-SHORT = {"single_shooting": "SS", "multiple_shooting": "MS"}
+SOLVERS = {"SS": {"formulation": "single_shooting"},
+           "MS": {"formulation": "multiple_shooting"},
+           "MSvm": {"formulation": "multiple_shooting", "jit": False}}
 
 
 def solve_all(mpc: ClusterMPC, Z: np.ndarray, U_prev: np.ndarray | None,
@@ -62,29 +72,42 @@ def main() -> None:
 
     print(f"CRM K=10, p=2, reduced to {seed.n_reduced} states; sqp/qrqp, Ts={TS}; "
           f"cold: 40 test-phase states, reset; loop: {len(X)} closed-loop states, warm")
-    print(f"{'case':5s} {'n_p':>4s} {'form':4s} {'median ms':>10s} {'p99 ms':>9s} "
-          f"{'fallbacks':>9s} {'MS/SS':>6s} {'max |dJ|/J':>11s}")
+    print(f"{'case':5s} {'n_p':>4s} {'solver':6s} {'median ms':>10s} {'p99 ms':>9s} "
+          f"{'fallbacks':>9s} {'/SS':>6s} {'max |dJ|/J':>11s}")
     medians: dict[tuple[str, str], list[float]] = {}
+    builds = []
+    os.environ["CRM_COSIM_CACHE_DIR"] = tempfile.mkdtemp(prefix="bench-mpc-cache-")
     for n_p in args.horizons:
-        mpcs = {f: ClusterMPC(model, n_p=n_p, n_c=n_p, Ts=TS, formulation=f)
-                for f in FORMULATIONS}
+        mpcs = {}
+        for label, options in SOLVERS.items():
+            start = time.perf_counter()
+            mpcs[label] = ClusterMPC(model, n_p=n_p, n_c=n_p, Ts=TS, **options)
+            if label == "MS":
+                compiled = time.perf_counter() - start
+                start = time.perf_counter()
+                ClusterMPC(model, n_p=n_p, n_c=n_p, Ts=TS, **options)
+                builds.append((n_p, compiled, time.perf_counter() - start,
+                               mpcs[label].jit_active))
         for case, (Z, previous, cold) in cases.items():
-            results = {f: solve_all(mpc, Z, previous, cold) for f, mpc in mpcs.items()}
-            ss, ms = (results[f][1] for f in FORMULATIONS)
-            both = ~(np.isnan(ss) | np.isnan(ms))
-            gap = float(np.max(np.abs(ms[both] - ss[both]) / np.abs(ss[both]))) \
-                if both.any() else float("nan")
-            ratio = np.median(results["multiple_shooting"][0]) \
-                / np.median(results["single_shooting"][0])
-            for f, (times, _, failed) in results.items():
-                medians.setdefault((case, f), []).append(float(np.median(times)))
-                extra = f"{ratio:6.2f} {gap:11.1e}" if f == "multiple_shooting" else ""
-                print(f"{case:5s} {n_p:4d} {SHORT[f]:4s} {1e3 * np.median(times):10.2f} "
+            results = {label: solve_all(mpc, Z, previous, cold) for label, mpc in mpcs.items()}
+            times_ss, costs_ss, _ = results["SS"]
+            for label, (times, costs, failed) in results.items():
+                medians.setdefault((case, label), []).append(float(np.median(times)))
+                extra = ""
+                if label != "SS":
+                    both = ~(np.isnan(costs_ss) | np.isnan(costs))
+                    gap = float(np.max(np.abs(costs[both] - costs_ss[both])
+                                       / np.abs(costs_ss[both]))) if both.any() else np.nan
+                    extra = f"{np.median(times) / np.median(times_ss):6.2f} {gap:11.1e}"
+                print(f"{case:5s} {n_p:4d} {label:6s} {1e3 * np.median(times):10.2f} "
                       f"{1e3 * np.percentile(times, 99):9.2f} {failed:9d} {extra}",
                       flush=True)
-    for (case, f), values in medians.items():
-        print(f"growth exponent {case:4s} {SHORT[f]}: "
+    for (case, label), values in medians.items():
+        print(f"growth exponent {case:4s} {label:5s}: "
               f"{exponent(args.horizons, values):.2f}  (median ~ n_p^k)")
+    for n_p, compiled, loaded, active in builds:
+        print(f"MS build n_p={n_p:3d}: compiled in {compiled:5.2f} s, loaded from the cache "
+              f"in {loaded:5.3f} s (compiled: {active})")
 
 
 if __name__ == "__main__":

@@ -82,12 +82,22 @@ class MPCController:
                 "model": type(self.model).__name__}
 
     def start(self, t: float, context: RunContext) -> None:
-        """Reset warm start, plan and target; input before the phase counts as zero."""
+        """Reset warm start, plan and target; input before the phase counts as zero.
+
+        Says, as an info event, how the MPC solves: the formulation (``"auto"`` chose
+        one) and whether its NLP runs compiled or in CasADi's virtual machine."""
         self._context = context
         self.mpc.reset()
         self.target.reset(t)
         self.last_result = None
         self.fallbacks = 0
+        settings = self.mpc.config()
+        how = "compiled" if settings["jit_active"] else "CasADi virtual machine"
+        self._context.emit_event(
+            "info", f"MPC on {self.topic}: {settings['formulation'].replace('_', ' ')}, "
+            f"n_p={settings['n_p']}, n_c={settings['n_c']}, {settings['solver']}, {how}",
+            **{key: settings[key] for key in ("formulation", "n_p", "n_c", "solver",
+                                              "qp_solver", "jit", "jit_active")})
 
     def __call__(self, t: float, y: np.ndarray) -> np.ndarray:
         x = np.asarray(y, dtype=float).reshape(self.mpc.n_features)

@@ -96,7 +96,10 @@ def test_failing_solver_does_not_end_the_run(lorenz_fmu, fmu_experiment, lorenz_
 def test_max_iter_zero_falls_back_every_sample(lorenz_model, test_end_state):
     controller = MPCController(lorenz_model, PointTarget(ref.FIXED_POINT), max_iter=0)
     _, _, U, context = numpy_closed_loop(controller, test_end_state, 0.1)
-    assert [level for level, _, _ in context.events] == ["warning"] * 10
+    assert [level for level, _, _ in context.events] == ["info"] + ["warning"] * 10
+    # the first says how the MPC solves
+    assert context.events[0][1] == ("MPC on /mpc: single shooting, n_p=10, n_c=10, sqp, "
+                                    "CasADi virtual machine")
     assert np.all(U == 0.0)  # previous input (zero at the start), never a crash
 
 
@@ -138,7 +141,7 @@ def test_non_finite_measurement_falls_back(crm):
     u = controller(0.0, np.array([np.nan, 1.0, 2.0]))
     assert u.tolist() == [0.0]
     assert context.records[0][1]["status"] == "invalid_state"
-    assert context.events[0][0] == "warning"
+    assert [level for level, _, _ in context.events] == ["info", "warning"]
 
 
 def test_inactive_and_active_records_have_the_same_keys(crm, crm_analysis):
