@@ -293,7 +293,8 @@ def test_long_horizon_solve_from_test_states_never_raises(test_end_state):
     data = ref.lorenz_reference_data()
     crm = ClusterRegressionModel(n_clusters=10).fit(data.X_train, data.U_train,
                                                     data.t_train)
-    mpc = ClusterMPC(crm, n_p=80, n_c=80, Ts=0.01, max_iter=30)
+    mpc = ClusterMPC(crm, n_p=80, n_c=80, Ts=0.01, max_iter=30,
+                     formulation="single_shooting")  # "auto" would take multiple shooting
     converged = 0
     for x in data.X_test[:: len(data.X_test) // 40][:6]:
         mpc.reset()
