@@ -1,111 +1,123 @@
-"""Compiled CasADi solvers, kept on disk so that each is compiled once.
+"""Compiled NLP functions for CasADi solvers, kept on disk so that each is compiled once.
 
-:func:`compiled_nlpsol` builds an ``nlpsol`` whose functions CasADi compiles with the
-system C compiler (``jit`` with the ``shell`` compiler) and saves it, compiled code
-embedded (``jit_serialize = "embed"``), under :func:`cache_dir`.  The file's name is a
-digest of everything the solver is made of: the CasADi version, the plugin, the options
-and the serialised NLP (its expressions hold the model's coefficients and the MPC's
-weights, so a refit or another weight is another solver).  The next MPC of the same model
-and settings loads it in about 50 ms instead of compiling for seconds.
+:func:`compiled_nlpsol` asks CasADi for the C code of the functions a solver evaluates
+(``generate_dependencies``: the objective and constraints, their derivatives, the
+Lagrangian's Hessian), compiles it with the system C compiler into a shared library under
+:func:`cache_dir`, named by a digest of the code and the compiler's command, and builds
+the solver on that library.  The code holds the model's coefficients and the MPC's
+weights, so a refit or another weight is another library; the next MPC of the same model
+and settings finds its library and skips the compile (seconds).  The solver's own options
+(its time-cap callback too) are not in the library, so every MPC can be cached.
 
-The folder keeps the :data:`KEEP` most recently used solvers.
-A solver whose options hold a Python callback (the SQP time cap) cannot be serialised:
-it is compiled every time and not cached.  A cache file that cannot be read is compiled
-again and replaced; a cache folder that cannot be written only costs the next compile.
+The folder keeps the :data:`KEEP` most recently used libraries.  A folder that cannot be
+written costs only the next compile (the library is then built in a temporary folder).
+Nothing is left in the working directory: CasADi writes the code there (it accepts no
+other folder), and it is moved out at once.
 """
 
 from __future__ import annotations
 
 import contextlib
 import hashlib
-import json
 import os
+import secrets
+import shutil
+import subprocess
 import tempfile
 from pathlib import Path
 from typing import Any
 
 import casadi as ca
 
-KEEP = 64  # compiled solvers kept (about 2.5 MB each); the least recently used go first
-JIT_FLAGS = ["-O1"]  # -O2 compiles about 1.5x longer for no measurable gain here
+KEEP = 64  # compiled libraries kept; the least recently used go first
+COMPILE_FLAGS = ("-O1", "-fPIC", "-shared")  # -O2 compiles about 1.5x longer, no faster
 
 
 def cache_dir() -> Path:
-    """Where compiled solvers live: ``$CRM_COSIM_CACHE_DIR/mpc`` or ``~/.cache/crm-cosim/mpc``."""
+    """Where compiled libraries live: ``$CRM_COSIM_CACHE_DIR/mpc`` or ``~/.cache/crm-cosim/mpc``."""
     root = os.environ.get("CRM_COSIM_CACHE_DIR")
     base = Path(root) if root else Path.home() / ".cache" / "crm-cosim"
     return base / "mpc"
 
 
-def _has_callback(value: Any) -> bool:
-    if isinstance(value, ca.Function):
-        return True
-    if isinstance(value, dict):
-        return any(_has_callback(v) for v in value.values())
-    if isinstance(value, list | tuple):
-        return any(_has_callback(v) for v in value)
-    return False
-
-
-def _digest(name: str, plugin: str, nlp: dict[str, Any], options: dict[str, Any]) -> str:
-    problem = ca.Function("nlp", [nlp["x"], nlp["p"]],
-                          [nlp["f"], nlp.get("g", nlp["x"][:0])]).serialize()
-    text = json.dumps([ca.__version__, name, plugin, options], sort_keys=True, default=repr)
-    return hashlib.sha256((text + "\n" + problem).encode()).hexdigest()
+def compiler() -> str | None:
+    """The C compiler: ``$CC``, else ``cc`` or ``gcc`` on the path (``None``: none)."""
+    return os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
 
 
 def compiled_nlpsol(name: str, plugin: str, nlp: dict[str, Any],
                     options: dict[str, Any]) -> ca.Function:
-    """``ca.nlpsol(name, plugin, nlp, options)`` with its functions compiled to C, from
-    the cache when this exact solver was compiled before.  Raises ``RuntimeError`` when
-    compiling fails (no compiler, a compiler error): the caller falls back."""
-    jit_options = {**options, "jit": True, "compiler": "shell",
-                   "jit_options": {"flags": JIT_FLAGS, "verbose": False},
-                   "jit_cleanup": True}
-    if _has_callback(options):
-        return _build(name, plugin, nlp, jit_options)
-    jit_options["jit_serialize"] = "embed"
-    path = cache_dir() / f"{name}-{_digest(name, plugin, nlp, jit_options)[:24]}.casadi"
-    if path.is_file():
+    """``ca.nlpsol(name, plugin, nlp, options)`` evaluating compiled C code, from the
+    cache when this exact code was compiled before.  Raises ``RuntimeError`` when the
+    code cannot be compiled (no compiler, a compiler error): the caller falls back."""
+    cc = compiler()
+    if cc is None:
+        raise RuntimeError("no C compiler (set CC, or install cc or gcc)")
+    source = _generated_code(ca.nlpsol(name, plugin, nlp, options))
+    command = [cc, *COMPILE_FLAGS]
+    digest = hashlib.sha256(" ".join(command).encode() + b"\n" + source).hexdigest()
+    library = cache_dir() / f"nlp-{digest[:24]}.so"
+    if library.is_file():
+        with contextlib.suppress(OSError):
+            os.utime(library)  # recently used: kept by _prune
         try:
-            solver = ca.Function.load(str(path))
-            with contextlib.suppress(OSError):
-                os.utime(path)  # recently used: kept by _prune
-            return solver
+            return ca.nlpsol(name, plugin, str(library), options)
         except RuntimeError:
-            path.unlink(missing_ok=True)
-    solver = _build(name, plugin, nlp, jit_options)
-    _save(solver, path)
-    return solver
+            library.unlink(missing_ok=True)  # damaged: compiled again below
+    with tempfile.TemporaryDirectory(prefix="crm-cosim-nlp-") as scratch:
+        built = _compile(command, source, Path(scratch))
+        if _store(built, library):
+            return ca.nlpsol(name, plugin, str(library), options)
+        # the cache cannot be written: load from the scratch folder (the loaded library
+        # stays valid after its file is deleted)
+        return ca.nlpsol(name, plugin, str(built), options)
 
 
-def _build(name: str, plugin: str, nlp: dict[str, Any],
-           options: dict[str, Any]) -> ca.Function:
-    solver = ca.nlpsol(name, plugin, nlp, options)
-    # some CasADi releases compile on the first call: force it here, so that a broken
-    # compiler shows now (and falls back) rather than in the first control step
-    solver(x0=0.0, p=0.0, lbx=-1.0, ubx=1.0)
-    return solver
+def _generated_code(solver: ca.Function) -> bytes:
+    """The C code of the solver's functions; a unique file name (another process may
+    share the working directory), replaced in the code by a fixed one (the code names
+    some symbols after its file, and the digest must not see the random part)."""
+    stem = f"crm_cosim_nlp_{os.getpid()}_{secrets.token_hex(4)}"
+    try:
+        solver.generate_dependencies(f"{stem}.c")  # written to the working directory
+        return Path(f"{stem}.c").read_bytes().replace(stem.encode(), b"crm_cosim_nlp")
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(f"{stem}.c")
 
 
-def _save(solver: ca.Function, path: Path) -> None:
+def _compile(command: list[str], source: bytes, folder: Path) -> Path:
+    code, built = folder / "nlp.c", folder / "nlp.so"
+    code.write_bytes(source)
+    try:
+        subprocess.run([*command, str(code), "-o", str(built), "-lm"], check=True,
+                       capture_output=True, timeout=600)
+    except (OSError, subprocess.SubprocessError) as exc:
+        raise RuntimeError(f"compiling the MPC's NLP failed: {exc}") from None
+    return built
+
+
+def _store(built: Path, library: Path) -> bool:
+    """Move a compiled library into the cache (atomically); ``False`` if it cannot be."""
     temporary: str | None = None
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        handle, temporary = tempfile.mkstemp(dir=path.parent, suffix=".part")
+        library.parent.mkdir(parents=True, exist_ok=True)
+        handle, temporary = tempfile.mkstemp(dir=library.parent, suffix=".part")
         os.close(handle)
-        solver.save(temporary)
-        os.replace(temporary, path)  # atomic: a concurrent reader never sees half a file
-        _prune(path.parent)
-    except (OSError, RuntimeError):
+        shutil.copyfile(built, temporary)
+        os.replace(temporary, library)  # a concurrent reader never sees half a file
+    except OSError:
         if temporary is not None:
             with contextlib.suppress(OSError):
                 os.unlink(temporary)
+        return False
+    _prune(library.parent)
+    return True
 
 
 def _prune(folder: Path) -> None:
-    """Delete all but the :data:`KEEP` most recently used compiled solvers."""
-    files = sorted(folder.glob("*.casadi"), key=lambda f: f.stat().st_mtime, reverse=True)
+    """Delete all but the :data:`KEEP` most recently used compiled libraries."""
+    files = sorted(folder.glob("nlp-*.so"), key=lambda f: f.stat().st_mtime, reverse=True)
     for stale in files[KEEP:]:
         with contextlib.suppress(OSError):
             stale.unlink()

@@ -13,7 +13,7 @@
   multiple shooting from there on;
 * compilation (``jit``): the multiple-shooting NLP is one stage function mapped over the
   horizon, so its C code stays small whatever ``n_p``; by default it is compiled with the
-  system C compiler (a few seconds, once: the compiled solver is cached on disk, see
+  system C compiler (a few seconds, once: the compiled code is cached on disk, see
   :mod:`crm_cosim.control.compiled`) and falls back to CasADi's virtual machine when there
   is no working compiler;
 * prediction: the model's own discretisation — RK4 with ``rk4_substeps`` sub-steps per
@@ -67,9 +67,9 @@ from crm_cosim.timegrid import steps_in
 SolverName = Literal["sqp", "ipopt"]
 Formulation = Literal["auto", "single_shooting", "multiple_shooting"]
 FORMULATIONS = ("single_shooting", "multiple_shooting")
-# "auto" takes multiple shooting from this horizon on: the measured crossover
-# (benchmarks/bench_mpc_horizon.py: at n_p = 10 single shooting is as fast or faster, from
-# n_p = 20 on multiple shooting is faster, compiled or not, warm-started)
+# "auto" takes multiple shooting from this horizon on (benchmarks/bench_mpc_horizon.py):
+# from n_p = 20 it is faster compiled or not; at n_p = 10 only compiled (0.73x), and its
+# first compile (~4 s) costs more than a shipped run's 500 solves
 MULTIPLE_SHOOTING_FROM = 20
 FeatureScaling = Literal["none", "minmax"]
 FEATURE_SCALINGS = ("none", "minmax")
@@ -326,7 +326,7 @@ class ClusterMPC:
         jit: compile the NLP functions with the system C compiler (falls back to the
             virtual machine, with ``jit_active == False``, if compilation fails).
             ``None`` (the default) compiles the multiple-shooting NLP (its code does not
-            grow with ``n_p``; the compiled solver is cached on disk and reused by any MPC
+            grow with ``n_p``; the compiled code is cached on disk and reused by any MPC
             of the same model and settings) and not the single-shooting one (unrolled over
             the horizon, it takes minutes to compile at n_p = 40).
         solver_options: extra options merged into the CasADi ``nlpsol`` options.

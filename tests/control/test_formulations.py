@@ -6,12 +6,12 @@ The caps, fallback and failure statuses of both formulations are tested in
 from __future__ import annotations
 
 import os
-import shutil
 
 import numpy as np
 import pytest
 
 from crm_cosim import reference as ref
+from crm_cosim.control import compiled
 from crm_cosim.control import controller as controller_module
 from crm_cosim.control.mpc import ClusterMPC
 
@@ -119,38 +119,36 @@ def test_auto_takes_multiple_shooting_from_n_p_20_and_compiles_only_it(
 
 
 needs_compiler = pytest.mark.skipif(
-    shutil.which("gcc") is None, reason="no C compiler (gcc) for CasADi's shell compiler")
+    compiled.compiler() is None, reason="no C compiler (cc or gcc) to compile the MPC's NLP")
 
 
 @pytest.fixture()
-def solver_builds(monkeypatch, tmp_path):
-    """An empty compiled-solver cache, and the list of the plugins compiled into it."""
-    import casadi
-
+def compiles(monkeypatch, tmp_path):
+    """An empty cache of compiled code, and the list of the compiles into it."""
     monkeypatch.setenv("CRM_COSIM_CACHE_DIR", str(tmp_path))
-    original, compiled = casadi.nlpsol, []
+    original, done = compiled._compile, []
 
-    def counting(name, plugin, nlp, options):
-        if options.get("jit"):
-            compiled.append(plugin)
-        return original(name, plugin, nlp, options)
+    def counting(command, source, folder):
+        done.append(len(source))
+        return original(command, source, folder)
 
-    monkeypatch.setattr(casadi, "nlpsol", counting)
-    return compiled
+    monkeypatch.setattr(compiled, "_compile", counting)
+    return done
 
 
 @needs_compiler
 def test_compiled_multiple_shooting_is_cached_and_plans_as_the_interpreted(
-        reference_crm, solver_builds, tmp_path):
+        reference_crm, compiles, tmp_path, monkeypatch):
     crm, Z = reference_crm
+    monkeypatch.chdir(tmp_path)  # CasADi writes its code here: nothing may stay
     options = {"n_p": 20, "Ts": 0.01, "formulation": "multiple_shooting"}
     interpreted = ClusterMPC(crm, jit=False, **options)
     first = ClusterMPC(crm, **options)
-    assert first.jit_active and solver_builds == ["sqpmethod"]
-    cached = list((tmp_path / "mpc").glob("*.casadi"))
-    assert len(cached) == 1
+    assert first.jit_active and len(compiles) == 1
+    libraries = list((tmp_path / "mpc").glob("nlp-*.so"))
+    assert len(libraries) == 1
     again = ClusterMPC(crm, **options)
-    assert again.jit_active and solver_builds == ["sqpmethod"]  # loaded, not compiled
+    assert again.jit_active and len(compiles) == 1  # loaded, not compiled
     for z in Z[::10]:
         results = [mpc.solve(z, ref.FIXED_POINT) for mpc in (interpreted, first, again)]
         assert all(r.success for r in results)
@@ -158,43 +156,46 @@ def test_compiled_multiple_shooting_is_cached_and_plans_as_the_interpreted(
         assert results[1].cost == pytest.approx(results[0].cost, rel=1e-9)
         np.testing.assert_allclose(results[1].planned, results[0].planned, atol=1e-6)
         np.testing.assert_array_equal(results[2].planned, results[1].planned)
-    # another model is another solver; a damaged file is compiled again and replaced
+    # a time cap (a Python callback in the solver's options) uses the same library
+    capped = ClusterMPC(crm, max_time=1.0, **options)
+    assert capped.jit_active and len(compiles) == 1
+    assert capped.solve(Z[0], ref.FIXED_POINT).success
+    # another weight is other code
     ClusterMPC(crm, R_u=2e-3, **options)
-    assert solver_builds == ["sqpmethod"] * 2
-    cached[0].write_bytes(b"not a casadi file")
+    assert len(compiles) == 2
+    # a damaged library is compiled again and replaced (in another cache folder: this
+    # process has the first one loaded, and a loaded library must not be overwritten)
+    monkeypatch.setenv("CRM_COSIM_CACHE_DIR", str(tmp_path / "other"))
+    damaged = tmp_path / "other" / "mpc" / libraries[0].name
+    damaged.parent.mkdir(parents=True)
+    damaged.write_bytes(b"not a shared library")
     repaired = ClusterMPC(crm, **options)
-    assert repaired.jit_active and solver_builds == ["sqpmethod"] * 3
-    assert cached[0].stat().st_size > 1000
+    assert repaired.jit_active and len(compiles) == 3
+    assert damaged.read_bytes()[:4] == b"\x7fELF"
     assert repaired.solve(Z[0], ref.FIXED_POINT).success
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["mpc", "other"]
 
 
 @needs_compiler
-def test_a_time_capped_or_uncacheable_compiled_solver_still_runs(solver_builds, tmp_path,
-                                                                  test_end_state):
-    """The time cap's Python callback cannot be saved: compiled, not cached.  A cache
-    folder that cannot be written costs only the next compile."""
-    capped = ClusterMPC(lorenz_dynamics(), n_p=6, formulation="multiple_shooting",
-                        max_time=1.0)
-    assert capped.jit_active and not list(tmp_path.rglob("*.casadi"))
-    assert capped.solve(test_end_state, ref.FIXED_POINT).success
+def test_a_cache_that_cannot_be_written_costs_only_the_compile(compiles, tmp_path,
+                                                               test_end_state):
     (tmp_path / "mpc").write_text("a file where the folder should be")
-    blocked = ClusterMPC(lorenz_dynamics(), n_p=6, formulation="multiple_shooting")
-    assert blocked.jit_active and solver_builds == ["sqpmethod"] * 2
-    assert blocked.solve(test_end_state, ref.FIXED_POINT).success
+    for expected in (1, 2):
+        mpc = ClusterMPC(lorenz_dynamics(), n_p=6, formulation="multiple_shooting")
+        assert mpc.jit_active and len(compiles) == expected
+        assert mpc.solve(test_end_state, ref.FIXED_POINT).success
 
 
-def test_the_cache_keeps_the_most_recently_used_solvers(monkeypatch, tmp_path):
-    from crm_cosim.control import compiled
-
+def test_the_cache_keeps_the_most_recently_used_libraries(monkeypatch, tmp_path):
     monkeypatch.setattr(compiled, "KEEP", 2)
     for age, name in enumerate(["newest", "middle", "oldest"]):
-        path = tmp_path / f"{name}.casadi"
+        path = tmp_path / f"nlp-{name}.so"
         path.write_text(name)
         os.utime(path, (1e9 - age * 100, 1e9 - age * 100))
     (tmp_path / "other.txt").write_text("not ours")
     compiled._prune(tmp_path)
     assert sorted(f.name for f in tmp_path.iterdir()) == \
-        ["middle.casadi", "newest.casadi", "other.txt"]
+        ["nlp-middle.so", "nlp-newest.so", "other.txt"]
 
 
 def test_scenario_key_reaches_the_mpc(monkeypatch):

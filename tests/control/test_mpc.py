@@ -401,25 +401,15 @@ def test_iteration_cap_is_a_failure_with_fallback(dyn, test_end_state, solver, f
 
 
 @pytest.mark.parametrize("formulation", FORMULATIONS)
-def test_jit_falls_back_to_the_virtual_machine_when_compilation_fails(dyn, monkeypatch,
-                                                                      tmp_path, formulation):
-    import casadi
-
-    monkeypatch.setenv("CRM_COSIM_CACHE_DIR", str(tmp_path))  # no compiled solver to load
-
-    original = casadi.nlpsol
-    attempts = []
-
-    def no_compiler(name, plugin, nlp, options):
-        if options.get("jit"):
-            attempts.append(plugin)
-            raise RuntimeError("compiler 'shell' failed: cc not found")
-        return original(name, plugin, nlp, options)
-
-    monkeypatch.setattr(casadi, "nlpsol", no_compiler)
+@pytest.mark.parametrize("compiler", ["/nonexistent/cc", "false"])
+def test_jit_falls_back_to_the_virtual_machine_when_compilation_fails(
+        dyn, monkeypatch, tmp_path, formulation, compiler):
+    """No such compiler, or one that fails: the MPC runs in CasADi's virtual machine."""
+    monkeypatch.setenv("CRM_COSIM_CACHE_DIR", str(tmp_path))  # no compiled code to load
+    monkeypatch.setenv("CC", compiler)
     mpc = ClusterMPC(dyn, jit=True, formulation=formulation)
-    assert attempts == ["sqpmethod"] and not mpc.jit_active
-    assert not list(tmp_path.rglob("*.casadi"))
+    assert not mpc.jit_active and not mpc.config()["jit_active"]
+    assert not list(tmp_path.rglob("*.so"))
     assert mpc.solve(np.array([-3.0, 5.0, 20.0]), ref.FIXED_POINT).success
 
 
