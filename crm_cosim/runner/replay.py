@@ -148,10 +148,16 @@ def replay_summary(replay: Replay) -> dict[str, Any]:
     metrics = replay.log.metrics or {}
     # the unforced baseline is a second simulation of the live run, not in the log's streams
     for name, logged in (metrics.get("controllers") or {}).items():
-        if isinstance(logged, dict) and logged.get("unforced") \
-                and name in summary.get("controllers", {}):
+        if not isinstance(logged, dict) or name not in summary.get("controllers", {}):
+            continue
+        if logged.get("unforced"):
             summary["controllers"][name]["unforced"] = logged["unforced"]
             compare_with_baseline(summary["controllers"][name])
+        # how the live run's MPC solved (its formulation, compiled or not)
+        solver = logged.get("solver") if isinstance(logged.get("solver"), dict) else {}
+        for key in ("formulation", "compiled"):
+            if key in solver:
+                summary["controllers"][name].setdefault("solver", {})[key] = solver[key]
     if "wall_time" in metrics:
         summary["wall_time"] = metrics["wall_time"]
     errors = [e.message for e in replay.log.errors() if e.details.get("kind") != "run_end"]

@@ -278,6 +278,11 @@ def _conclude(scenario: Scenario, info: dict[str, dict[str, Any]], run: _Run,
     for name, seconds in run.fit_seconds.items():  # wall time of each fit (the paper's
         if name in summary.get("models", {}):         # "computation time", Fig. A3C)
             summary["models"][name]["fit_seconds"] = seconds
+    for name, controller in run.controllers.items():  # how it solved: not in its records
+        settings = controller.inner.mpc.config()
+        if name in summary.get("controllers", {}):
+            summary["controllers"][name].setdefault("solver", {}).update(
+                formulation=settings["formulation"], compiled=settings["jit_active"])
     if error is not None:
         summary["error"] = error_line(error)
     t_end = float(getattr(orchestrator, "time", 0.0) or 0.0)

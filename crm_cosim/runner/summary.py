@@ -365,6 +365,10 @@ def format_summary(summary: dict[str, Any], include_wall_time: bool = True) -> s
                              " ".join(f"{v:.2f}" for v in unforced["residence"])))
         rows += _signal_rows(label, control, unit)
         solver = control.get("solver", {})
+        if solver.get("formulation"):
+            rows.append((label, "MPC", solver["formulation"].replace("_", " ")
+                         + (", compiled" if solver.get("compiled") else
+                            ", CasADi virtual machine")))
         rows.append((label, "solves (failures/fallbacks)",
                      f"{_fmt(solver.get('solves'))} ({_fmt(solver.get('failures'))}/"
                      f"{_fmt(solver.get('fallbacks'))})"))

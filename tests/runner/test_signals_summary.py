@@ -101,6 +101,12 @@ def test_table_metrics_and_replay_show_the_same(run):
     assert logged["unforced"]["signals"]["outputs"]["z"]["std"] == pytest.approx(
         result.summary["controllers"]["controller"]["unforced"]["signals"]["outputs"]["z"]
         ["std"], rel=0, abs=0)
+    # how the MPC solved ("auto" at n_p = 10: single shooting, not compiled), said by the
+    # table, kept in /metrics and shown by the replay
+    assert result.summary["controllers"]["controller"]["solver"]["formulation"] == \
+        "single_shooting"
+    assert "MPC" in text and "single shooting, CasADi virtual machine" in text
+    assert logged["solver"]["compiled"] is False
     replayed = format_summary(replay_summary(load_replay(path)), include_wall_time=False)
     assert replayed == text
 
