@@ -66,9 +66,11 @@ except ImportError:  # pragma: no cover - only inside a stand-alone FMU
     _BaseError = RuntimeError
 
 try:
+    from crm_cosim.builtin.plate import native
     from crm_cosim.builtin.plate.immersed import ImmersedBoundary, flat_view
     from crm_cosim.builtin.plate.structure import SUPPORTS, Filament
 except ImportError:  # pragma: no cover - the copies shipped in a stand-alone FMU
+    import plate_native as native  # type: ignore
     from plate_immersed import ImmersedBoundary, flat_view  # type: ignore
     from plate_structure import SUPPORTS, Filament  # type: ignore
 
@@ -799,12 +801,46 @@ class PlateFlow:
         self._ib = ImmersedBoundary(np.concatenate(spacing), strides, self._force.shape)
         self._force_flat = self._force.ravel(order="F")  # a view: the field is F-contiguous
         self._pdfs_flat = {id(a): flat_view(a) for a in (self._src, self._dst)}
+        self._native: native.NativeCoupling | None = None
+        self.native_coupling = True
+
+    @property
+    def native_coupling(self) -> bool:
+        """Whether the immersed boundary and the filament step in one compiled C call
+        (``native.py``; the same arithmetic as the numpy path up to the order of sums).
+        Setting it ``True`` is a request: it stays ``False`` without a working C compiler,
+        in single precision, or without a filament."""
+        return self._native is not None
+
+    @native_coupling.setter
+    def native_coupling(self, enabled: bool) -> None:
+        self._native = None
+        if not (enabled and self.filament is not None and self._ib is not None
+                and self.dtype == np.float64):
+            return
+        lib = native.library()
+        if lib is None:
+            return
+        self._native = native.NativeCoupling(lib, self.filament, self._marker_map,
+                                             self._weight, self._ib.spacing)
+        self._addresses = {id(a): a.ctypes.data for a in (self._src, self._dst)}
+        self._force_address = self._force.ctypes.data
+        if self._ib._base is not None:
+            self._set_native_support()
+
+    def _set_native_support(self) -> None:
+        ib = self._ib
+        self._native.set_support(ib._base, ib._columns, ib._pull, ib.force_offsets)
 
     def _locate_markers(self) -> None:
         """Place the markers where the filament is now, and the box of cells the body force
         can reach (the forced kernel's region)."""
         ib = self._ib
         ib.locate(self._marker_map @ self.filament.nodes())
+        self._update_box()
+
+    def _update_box(self) -> None:
+        ib = self._ib
         if ib.bounds == self._box_bounds:
             return  # the same support cells: the same box
         x0, x1, y0, y1 = ib.bounds
@@ -822,8 +858,8 @@ class PlateFlow:
     def _immersed_forcing(self, src: np.ndarray, jet_force: float
                           ) -> tuple[np.ndarray, np.ndarray]:
         """Fill the body-force field of the coming step (the jet's momentum source and the
-        immersed-boundary force) and advance the filament with it; return the force on the
-        flow of each marker and the part of it that is the velocity jet's.
+        immersed-boundary force) and advance the filament with it; return the markers'
+        total force on the flow and the part of it that is the velocity jet's.
 
         The filament and the flow are coupled strongly at the interface: the flow's
         reaction to the marker velocities (``F = C (V - U*)``, linear) enters the
@@ -836,6 +872,8 @@ class PlateFlow:
             self._force_flat[self._ib_cells] = 0.0
         if self.config.jet == "momentum_source":
             force[self._jet_x, self._jet_y, 1] = self._jet_weight * jet_force
+        if self._native is not None:
+            return self._native_forcing(src)
         self._locate_markers()
         predicted = ib.predict(self._pdfs_flat[id(src)], self._force_flat)
         compliance = ib.compliance()
@@ -856,7 +894,33 @@ class PlateFlow:
         targets = mapping @ filament.node_velocities() + blowing
         marker_force = ib.apply(self._force_flat, targets)
         self._ib_cells = ib.force_offsets
-        return marker_force, compliance @ blowing
+        return marker_force.sum(axis=0), (compliance @ blowing).sum(axis=0)
+
+    def _native_forcing(self, src: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_immersed_forcing`'s markers, filament step and force in one C call."""
+        coupling, ib = self._native, self._ib
+        blow = self.jet_ratio * self.config.lattice_velocity \
+            if self.config.jet == "velocity" else 0.0
+        address = self._addresses[id(src)]
+        code = coupling.step(address, self._force_address, blow)
+        if code == -1:  # the markers moved to other nearest cells: a new support
+            ib._support(coupling.base_new.copy())
+            self._set_native_support()
+            self._update_box()
+            code = coupling.step(address, self._force_address, blow)
+        if code != 0:
+            if code == -2:
+                raise MemoryError("plate coupling: out of memory")
+            raise PlateParameterError(
+                f"plate structure failed at t={self.time:.3f} c/U (the coupled system is "
+                f"singular, code {code}); lower the jet velocity ratio or stiffen the plate")
+        filament, state = self.filament, coupling.state
+        filament._previous = (filament.theta, filament.omega)
+        filament.theta = state[4].copy()
+        filament.omega = state[5].copy()
+        self._ib_cells = ib.force_offsets
+        out = coupling.out
+        return out[:2].copy(), out[2:].copy()
 
     def step(self, n_steps: int) -> None:
         """Advance ``n_steps`` lattice steps with the current jet input."""
@@ -898,7 +962,7 @@ class PlateFlow:
                 box = self._box  # the forced collision where there is a force
                 forced(src=src[box], dst=dst[box], force=self._force[box], **rates)
                 if cfg.jet == "velocity":
-                    jet_total = jet_share.sum(axis=0)
+                    jet_total = jet_share
                     self._jet_impulse += jet_total
                 else:
                     self._jet_impulse[1] += force
@@ -916,7 +980,7 @@ class PlateFlow:
             else:
                 # The plate takes the reaction of the force that held the flow to it; its
                 # lift and drag leave out the jet's share (its thrust is not lift).
-                on_plate = -marker_force.sum(axis=0)
+                on_plate = -marker_force
                 if cfg.jet == "velocity":
                     on_plate += jet_total
                 fx, fy = on_plate * immersed_scale

@@ -1,0 +1,513 @@
+"""The immersed boundary and the filament's strongly coupled step as one compiled C function.
+
+:meth:`PlateFlow._immersed_forcing` in numpy is ~40 small array calls per lattice step (a
+few microseconds each), which cost about as much as the lattice step itself at 32 cells per
+chord.  This module does the same arithmetic (up to the order of sums, i.e. to round-off)
+in one C call: placing the markers (``ImmersedBoundary.locate``), the flow at the markers
+(``predict``), the compliance, the filament's BDF2 step with the flow's reaction implicit
+(``Filament.step`` with ``damping``), and spreading the force (``apply``).  What it
+exploits: each marker has 9 support cells and depends on two filament nodes, so the
+operators are applied sparsely, and ``reach^T C reach`` (``reach = mapping @ prefix``) is
+``prefix^T (mapping^T C mapping) prefix``: two running sums instead of dense products.
+
+The C source is compiled once with the system's C compiler (``$CC`` or ``cc``) and cached
+on disk under a hash of the source and the command (``$CRM_COSIM_CACHE_DIR/plate/native``
+or ``~/.cache/crm-cosim/plate/native``); :func:`library` returns ``None`` when no compiler
+works (or ``CRM_COSIM_PLATE_NATIVE=0``), and the solver then keeps the numpy path.
+
+Only the standard library and numpy are needed, so the plate FMU ships a copy of it
+(``resources/plate_native.py``).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import hashlib
+import os
+import platform
+import shlex
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+C_SOURCE = r"""
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+typedef struct {
+    int64_t n, m, ncells, has_prev;
+    double ds, angle, root, anchor_x, anchor_y, blow_y;
+    const double *tail, *stiffness, *map_w, *weight, *spacing;
+    const int64_t *map_p;
+    const int64_t *base, *col, *pull, *foff;
+    const double *state;   /* 6 x n: theta, omega, theta_prev, omega_prev, new theta, omega */
+    double *state_out;     /* rows 4 and 5 of state */
+    int64_t *base_new;     /* m x 2: the nearest cells when they differ from base */
+    double *out;           /* marker force summed (x, y), the velocity jet's share (x, y) */
+} coupling_t;
+
+static double roma(double r) {
+    r = fabs(r);
+    if (r <= 0.5) {
+        double s = 1.0 - 3.0 * r * r;
+        return (1.0 + sqrt(s > 0.0 ? s : 0.0)) / 3.0;
+    }
+    if (r < 1.5) {
+        double q = 1.0 - r, s = 1.0 - 3.0 * (q * q);
+        return (5.0 - 3.0 * r - sqrt(s > 0.0 ? s : 0.0)) / 6.0;
+    }
+    return 0.0;
+}
+
+/* LU with partial pivoting (row-major, in place, as LAPACK's getrf: first largest |a|);
+   returns 0 or the 1-based index of the first zero pivot. */
+static int64_t lu(double *a, int64_t *piv, int64_t n) {
+    int64_t info = 0;
+    for (int64_t k = 0; k < n; k++) {
+        int64_t p = k;
+        double big = fabs(a[k * n + k]);
+        for (int64_t i = k + 1; i < n; i++) {
+            double v = fabs(a[i * n + k]);
+            if (v > big) { big = v; p = i; }
+        }
+        piv[k] = p;
+        if (a[p * n + k] == 0.0) { if (!info) info = k + 1; continue; }
+        if (p != k)
+            for (int64_t j = 0; j < n; j++) {
+                double t = a[k * n + j]; a[k * n + j] = a[p * n + j]; a[p * n + j] = t;
+            }
+        double inv = 1.0 / a[k * n + k];
+        for (int64_t i = k + 1; i < n; i++) {
+            double l = a[i * n + k] * inv;
+            a[i * n + k] = l;
+            if (l != 0.0) {
+                double *ri = a + i * n, *rk = a + k * n;
+                for (int64_t j = k + 1; j < n; j++) ri[j] -= l * rk[j];
+            }
+        }
+    }
+    return info;
+}
+
+/* Solve with the factors of lu() for `nrhs` right-hand sides stored as the columns of the
+   row-major n x nrhs matrix b (overwritten with the solution). */
+static void lu_solve(const double *a, const int64_t *piv, int64_t n, double *b, int64_t nrhs) {
+    for (int64_t k = 0; k < n; k++)
+        if (piv[k] != k)
+            for (int64_t r = 0; r < nrhs; r++) {
+                double t = b[k * nrhs + r]; b[k * nrhs + r] = b[piv[k] * nrhs + r];
+                b[piv[k] * nrhs + r] = t;
+            }
+    for (int64_t i = 1; i < n; i++)
+        for (int64_t k = 0; k < i; k++) {
+            double l = a[i * n + k];
+            if (l != 0.0)
+                for (int64_t r = 0; r < nrhs; r++) b[i * nrhs + r] -= l * b[k * nrhs + r];
+        }
+    for (int64_t i = n - 1; i >= 0; i--) {
+        for (int64_t k = i + 1; k < n; k++) {
+            double u = a[i * n + k];
+            if (u != 0.0)
+                for (int64_t r = 0; r < nrhs; r++) b[i * nrhs + r] -= u * b[k * nrhs + r];
+        }
+        for (int64_t r = 0; r < nrhs; r++) b[i * nrhs + r] /= a[i * n + i];
+    }
+}
+
+/* Node positions (anchor + running sum of the segments) or, with omega, node velocities. */
+static void chain(const coupling_t *c, const double *theta, const double *omega,
+                  double *xy) {
+    int64_t n = c->n;
+    double sx = 0.0, sy = 0.0;
+    xy[0] = omega ? 0.0 : c->anchor_x;
+    xy[1] = omega ? 0.0 : c->anchor_y;
+    for (int64_t j = 0; j < n; j++) {
+        if (omega) {
+            double w = c->ds * omega[j];
+            sx += -sin(theta[j]) * w; sy += cos(theta[j]) * w;
+            xy[2 * j + 2] = sx; xy[2 * j + 3] = sy;
+        } else {
+            sx += cos(theta[j]) * c->ds; sy += sin(theta[j]) * c->ds;
+            xy[2 * j + 2] = c->anchor_x + sx; xy[2 * j + 3] = c->anchor_y + sy;
+        }
+    }
+}
+
+/* Marker values (m x 2) from node values ((n + 1) x 2). */
+static void to_markers(const coupling_t *c, const double *nodes, double *markers) {
+    for (int64_t k = 0; k < c->m; k++) {
+        int64_t p = c->map_p[k];
+        double w0 = c->map_w[2 * k], w1 = c->map_w[2 * k + 1];
+        markers[2 * k] = w0 * nodes[2 * p] + w1 * nodes[2 * p + 2];
+        markers[2 * k + 1] = w0 * nodes[2 * p + 1] + w1 * nodes[2 * p + 3];
+    }
+}
+
+/* One coupled step.  Returns 0; -1 when the markers' nearest cells are no longer `base`
+   (then base_new holds them and nothing else was done); -2 out of memory; k > 0 when the
+   filament's system is singular (k is LAPACK's info). */
+int64_t coupled_step(coupling_t *c, const double *pdfs, double *force) {
+    const int64_t n = c->n, m = c->m, nc = c->ncells, n1 = n + 1;
+    const double *theta = c->state, *omega = c->state + n;
+    const double *theta_prev = c->state + 2 * n, *omega_prev = c->state + 3 * n;
+    size_t doubles = (size_t)(2 * n1 + 2 * m + 6 * m + 9 * m + 2 * m * m + 5 * nc + m
+                              + 2 * m + 2 * m + 2 * n1 + n1 * n1 + n1 * n + n * n * 4
+                              + 8 * n + 2 * m + 2 * m);
+    double *work = (double *)malloc(doubles * sizeof(double));
+    int64_t *piv = (int64_t *)malloc((size_t)(n > m ? n : m) * sizeof(int64_t));
+    if (!work || !piv) { free(work); free(piv); return -2; }
+    double *nodes = work, *pos = nodes + 2 * n1, *phi = pos + 2 * m, *w = phi + 6 * m;
+    double *amat = w + 9 * m, *inv = amat + m * m, *rho = inv + m * m;
+    double *vel = rho + nc, *present = vel + 2 * nc, *mrho = present + 2 * nc;
+    double *pred = mrho + m, *fc = pred + 2 * m, *fnodes = fc + 2 * m;
+    double *g = fnodes + 2 * n1, *h_sum = g + n1 * n1, *mass = h_sum + n1 * n;
+    double *cent = mass + n * n, *cosines = cent + n * n, *sys = cosines + n * n;
+    double *sn = sys + n * n, *cs = sn + n, *ta = cs + n, *tb = ta + n, *ws = tb + n;
+    double *rhs = ws + n, *tnew = rhs + n, *wnew = tnew + n, *targ = wnew + n;
+    double *corr = targ + 2 * m;
+    double *spread = vel; /* reused: the cell velocities are not needed after predict */
+    int64_t changed = 0, info;
+
+    /* --- locate: markers, their nearest cells, the delta weights, D D^T ds and its inverse */
+    chain(c, theta, NULL, nodes);
+    to_markers(c, nodes, pos);
+    for (int64_t k = 0; k < 2 * m; k++) {
+        c->base_new[k] = (int64_t)rint(pos[k]);
+        if (c->base_new[k] != c->base[k]) changed = 1;
+    }
+    if (changed) { free(work); free(piv); return -1; }
+    for (int64_t k = 0; k < m; k++)
+        for (int64_t ax = 0; ax < 2; ax++)
+            for (int64_t j = 0; j < 3; j++)
+                phi[6 * k + 3 * ax + j] = roma((double)(c->base[2 * k + ax] + j - 1)
+                                               - pos[2 * k + ax]);
+    for (int64_t k = 0; k < m; k++)
+        for (int64_t a = 0; a < 3; a++)
+            for (int64_t b = 0; b < 3; b++)
+                w[9 * k + 3 * a + b] = phi[6 * k + a] * phi[6 * k + 3 + b];
+    for (int64_t i = 0; i < m; i++)
+        for (int64_t j = 0; j < m; j++) {
+            int64_t dx = c->base[2 * j] - c->base[2 * i];
+            int64_t dy = c->base[2 * j + 1] - c->base[2 * i + 1];
+            double s = 0.0;
+            if (dx >= -2 && dx <= 2 && dy >= -2 && dy <= 2)
+                for (int64_t a = 0; a < 3; a++) {
+                    int64_t aj = a - dx;  /* the same cell in j's stencil */
+                    if (aj < 0 || aj > 2) continue;
+                    for (int64_t b = 0; b < 3; b++) {
+                        int64_t bj = b - dy;
+                        if (bj < 0 || bj > 2) continue;
+                        s += w[9 * i + 3 * a + b] * (w[9 * j + 3 * aj + bj] * c->spacing[j]);
+                    }
+                }
+            amat[i * m + j] = s;
+            inv[i * m + j] = i == j ? 1.0 : 0.0;
+        }
+    info = lu(amat, piv, m);
+    if (info) { free(work); free(piv); return 1000000 + info; }
+    lu_solve(amat, piv, m, inv, m);
+
+    /* --- predict: the flow at the support cells and at the markers */
+    for (int64_t q = 0; q < nc; q++) {
+        const int64_t *pl = c->pull + 9 * q;
+        double f[9], r = 0.0;
+        for (int j = 0; j < 9; j++) { f[j] = pdfs[pl[j]]; r += f[j]; }
+        /* D2Q9 in lbmpy's order: C, N, S, W, E, NW, NE, SW, SE */
+        double jx = -f[3] + f[4] - f[5] + f[6] - f[7] + f[8];
+        double jy = f[1] - f[2] + f[5] + f[6] - f[7] - f[8];
+        rho[q] = r;
+        present[2 * q] = force[c->foff[2 * q]];
+        present[2 * q + 1] = force[c->foff[2 * q + 1]];
+        vel[2 * q] = (jx + 0.5 * present[2 * q]) / r;
+        vel[2 * q + 1] = (jy + 0.5 * present[2 * q + 1]) / r;
+    }
+    for (int64_t k = 0; k < m; k++) {
+        double r = 0.0, ux = 0.0, uy = 0.0;
+        for (int j = 0; j < 9; j++) {
+            int64_t q = c->col[9 * k + j];
+            r += w[9 * k + j] * rho[q];
+            ux += w[9 * k + j] * vel[2 * q];
+            uy += w[9 * k + j] * vel[2 * q + 1];
+        }
+        mrho[k] = r; pred[2 * k] = ux; pred[2 * k + 1] = uy;
+    }
+
+    /* --- the flow's reaction C = diag(2 ds rho) inv on the filament: load and damping */
+    double *comp = amat;  /* the factors are not needed any more */
+    for (int64_t i = 0; i < m; i++) {
+        double ci = 2.0 * c->spacing[i] * mrho[i];
+        for (int64_t j = 0; j < m; j++) comp[i * m + j] = ci * inv[i * m + j];
+    }
+    for (int64_t i = 0; i < m; i++) {
+        double sx = 0.0, sy = 0.0;
+        for (int64_t j = 0; j < m; j++) {
+            double by = j == 0 ? c->blow_y : 0.0;
+            sx += comp[i * m + j] * pred[2 * j];
+            sy += comp[i * m + j] * (pred[2 * j + 1] - by);
+        }
+        fc[2 * i] = sx; fc[2 * i + 1] = sy;
+    }
+    memcpy(fnodes, c->weight, (size_t)(2 * n1) * sizeof(double));
+    for (int64_t k = 0; k < m; k++) {
+        int64_t p = c->map_p[k];
+        for (int ax = 0; ax < 2; ax++) {
+            fnodes[2 * p + ax] += c->map_w[2 * k] * fc[2 * k + ax];
+            fnodes[2 * p + 2 + ax] += c->map_w[2 * k + 1] * fc[2 * k + ax];
+        }
+    }
+    memset(g, 0, (size_t)(n1 * n1) * sizeof(double));  /* G = mapping^T C mapping */
+    for (int64_t i = 0; i < m; i++)
+        for (int64_t j = 0; j < m; j++) {
+            double v = comp[i * m + j];
+            if (v == 0.0) continue;
+            int64_t p = c->map_p[i], q = c->map_p[j];
+            double a0 = c->map_w[2 * i] * v, a1 = c->map_w[2 * i + 1] * v;
+            g[p * n1 + q] += a0 * c->map_w[2 * j];
+            g[p * n1 + q + 1] += a0 * c->map_w[2 * j + 1];
+            g[(p + 1) * n1 + q] += a1 * c->map_w[2 * j];
+            g[(p + 1) * n1 + q + 1] += a1 * c->map_w[2 * j + 1];
+        }
+    for (int64_t k = 0; k < n1; k++) {  /* h_sum[k][j] = sum_{l > j} G[k][l] */
+        double s = 0.0;
+        for (int64_t j = n - 1; j >= 0; j--) { s += g[k * n1 + j + 1]; h_sum[k * n + j] = s; }
+    }
+
+    /* --- the filament: BDF2 (backward Euler first), as Filament.step */
+    double h;
+    const double *a, *b;
+    if (c->has_prev) {
+        for (int64_t i = 0; i < n; i++) {
+            ta[i] = 2.0 * theta[i] - theta_prev[i];                 /* theta* */
+            tb[i] = (4.0 * theta[i] - theta_prev[i]) / 3.0;         /* a */
+            tnew[i] = (4.0 * omega[i] - omega_prev[i]) / 3.0;       /* b */
+            ws[i] = 2.0 * omega[i] - omega_prev[i];                 /* omega* */
+        }
+        a = tb; b = tnew; h = 2.0 * 1.0 / 3.0;
+    } else {
+        for (int64_t i = 0; i < n; i++) { ta[i] = theta[i]; ws[i] = omega[i]; }
+        a = theta; b = omega; h = 1.0;
+    }
+    for (int64_t i = 0; i < n; i++) { cs[i] = cos(ta[i]); sn[i] = sin(ta[i]); }
+    for (int64_t i = 0; i < n; i++)
+        for (int64_t j = 0; j < n; j++) {
+            double re = cs[i] * cs[j] + sn[i] * sn[j];
+            double im = sn[i] * cs[j] - cs[i] * sn[j];
+            double t = c->tail[i * n + j];
+            mass[i * n + j] = t * re; cent[i * n + j] = t * -im; cosines[i * n + j] = re;
+        }
+    {
+        double bx = 0.0, by = 0.0;
+        for (int64_t i = n - 1; i >= 0; i--) {  /* generalized forces Q */
+            bx += fnodes[2 * (i + 1)]; by += fnodes[2 * (i + 1) + 1];
+            rhs[i] = c->ds * (-sn[i] * bx + cs[i] * by);
+        }
+    }
+    for (int64_t i = 0; i < n; i++) {
+        double cen = 0.0, el = 0.0, mb = 0.0;
+        for (int64_t j = 0; j < n; j++) {
+            cen += cent[i * n + j] * (ws[j] * ws[j]);
+            el += c->stiffness[i * n + j] * a[j];
+            mb += mass[i * n + j] * b[j];
+        }
+        double elastic = -el + (i == 0 ? c->root * c->angle : 0.0);
+        double load = rhs[i] + cen;
+        rhs[i] = mb + h * (load + elastic);
+    }
+    {
+        double dd = c->ds * c->ds, hh = h * h;
+        for (int64_t i = n - 1; i >= 0; i--)  /* R[i][j] = sum_{k > i} h_sum[k][j] */
+            for (int64_t j = 0; j < n; j++) {
+                double r = h_sum[(i + 1) * n + j] + (i + 1 < n ? sys[(i + 1) * n + j] : 0.0);
+                sys[i * n + j] = r;
+            }
+        for (int64_t i = 0; i < n * n; i++) {
+            double red = sys[i];
+            sys[i] = (mass[i] + hh * c->stiffness[i]) + h * red * cosines[i] * dd;
+        }
+    }
+    info = lu(sys, piv, n);
+    if (info) { free(work); free(piv); return info; }
+    lu_solve(sys, piv, n, rhs, 1);
+    for (int64_t i = 0; i < n; i++) {
+        c->state_out[n + i] = rhs[i];
+        c->state_out[i] = a[i] + h * rhs[i];
+    }
+
+    /* --- apply: the force that brings the markers to the filament's new velocity */
+    chain(c, c->state_out, c->state_out + n, nodes);
+    to_markers(c, nodes, targ);
+    targ[1] += c->blow_y;
+    for (int64_t i = 0; i < m; i++) {
+        double sx = 0.0, sy = 0.0;
+        for (int64_t j = 0; j < m; j++) {
+            sx += inv[i * m + j] * (targ[2 * j] - pred[2 * j]);
+            sy += inv[i * m + j] * (targ[2 * j + 1] - pred[2 * j + 1]);
+        }
+        corr[2 * i] = sx; corr[2 * i + 1] = sy;
+    }
+    memset(spread, 0, (size_t)(2 * nc) * sizeof(double));
+    double fx = 0.0, fy = 0.0, jet = 0.0;
+    for (int64_t k = 0; k < m; k++) {
+        for (int j = 0; j < 9; j++) {
+            int64_t q = c->col[9 * k + j];
+            double s = w[9 * k + j] * c->spacing[k];
+            spread[2 * q] += s * corr[2 * k];
+            spread[2 * q + 1] += s * corr[2 * k + 1];
+        }
+        double ck = 2.0 * c->spacing[k] * mrho[k];
+        fx += ck * corr[2 * k]; fy += ck * corr[2 * k + 1];
+        jet += comp[k * m] * c->blow_y;
+    }
+    for (int64_t q = 0; q < nc; q++) {
+        force[c->foff[2 * q]] = present[2 * q] + (2.0 * rho[q]) * spread[2 * q];
+        force[c->foff[2 * q + 1]] = present[2 * q + 1] + (2.0 * rho[q]) * spread[2 * q + 1];
+    }
+    c->out[0] = fx; c->out[1] = fy; c->out[2] = 0.0; c->out[3] = jet;
+    free(work); free(piv);
+    return 0;
+}
+"""
+
+_FLAGS = ("-O3", "-std=c99", "-fPIC", "-shared", "-ffp-contract=off", "-fno-fast-math")
+
+
+class Coupling(ctypes.Structure):
+    """The C function's context (``coupling_t``)."""
+
+    _fields_ = [(name, ctypes.c_int64) for name in ("n", "m", "ncells", "has_prev")] \
+        + [(name, ctypes.c_double) for name in ("ds", "angle", "root", "anchor_x",
+                                                 "anchor_y", "blow_y")] \
+        + [(name, ctypes.c_void_p) for name in (
+            "tail", "stiffness", "map_w", "weight", "spacing", "map_p", "base", "col",
+            "pull", "foff", "state", "state_out", "base_new", "out")]
+
+
+def cache_dir() -> Path:
+    """Where the compiled library lives (next to the plate's spin-up checkpoints)."""
+    root = os.environ.get("CRM_COSIM_CACHE_DIR")
+    base = Path(root) if root else Path.home() / ".cache" / "crm-cosim"
+    return base / "plate" / "native"
+
+
+def compile_library(source: str = C_SOURCE, compiler: str | None = None,
+                    directory: Path | None = None) -> ctypes.CDLL | None:
+    """Compile ``source`` to a shared library (or load the one cached under the hash of
+    the source and the command); ``None`` if there is no working compiler."""
+    command = shlex.split(compiler or os.environ.get("CC") or "cc")
+    if not command or shutil.which(command[0]) is None:
+        return None
+    key = hashlib.sha256("\0".join([source, *command, *_FLAGS, platform.machine(),
+                                    platform.system()]).encode()).hexdigest()[:24]
+    directory = cache_dir() if directory is None else Path(directory)
+    target = directory / f"plate_coupling_{key}.so"
+    try:
+        if not target.exists():
+            directory.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryDirectory(dir=directory) as tmp:
+                c_file = Path(tmp) / "coupling.c"
+                c_file.write_text(source)
+                built = Path(tmp) / "coupling.so"
+                result = subprocess.run([*command, *_FLAGS, "-o", str(built), str(c_file),
+                                         "-lm"], capture_output=True, timeout=120)
+                if result.returncode != 0 or not built.exists():
+                    return None
+                os.replace(built, target)  # atomic: concurrent builders agree
+        lib = ctypes.CDLL(str(target))
+        function = lib.coupled_step
+    except (OSError, subprocess.SubprocessError, AttributeError):
+        return None
+    function.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+    function.restype = ctypes.c_int64
+    return lib
+
+
+@functools.cache
+def library() -> ctypes.CDLL | None:
+    """The compiled coupling (once per process), or ``None`` without a working compiler
+    or with ``CRM_COSIM_PLATE_NATIVE=0``."""
+    if os.environ.get("CRM_COSIM_PLATE_NATIVE", "1").strip() in ("0", "false", "no", "off"):
+        return None
+    return compile_library()
+
+
+def _pointer(array: np.ndarray) -> int:
+    return array.ctypes.data
+
+
+class NativeCoupling:
+    """The context of :func:`coupled_step` for one filament, its markers and lattice.
+
+    ``mapping`` is the markers × nodes linear interpolation (two neighbouring nodes per
+    marker), ``weight`` the nodal gravity forces; the filament is the structure module's.
+    """
+
+    def __init__(self, lib: ctypes.CDLL, filament: object, mapping: np.ndarray,
+                 weight: np.ndarray, spacing: np.ndarray) -> None:
+        n, m = filament.n_segments, mapping.shape[0]
+        p = np.array([int(np.flatnonzero(row).min()) for row in mapping], dtype=np.int64)
+        p = np.minimum(p, n - 1)
+        w = np.stack([mapping[np.arange(m), p], mapping[np.arange(m), p + 1]], axis=1)
+        others = mapping.copy()
+        others[np.arange(m), p] = 0.0
+        others[np.arange(m), p + 1] = 0.0
+        if np.any(others):
+            raise ValueError("native coupling: a marker must depend on two neighbouring nodes")
+        self._function = lib.coupled_step
+        self._arrays = {  # kept alive: the context points into them
+            "tail": np.ascontiguousarray(filament._tail_mass, dtype=np.float64),
+            "stiffness": np.ascontiguousarray(filament.stiffness_matrix, dtype=np.float64),
+            "map_w": np.ascontiguousarray(w), "map_p": p,
+            "weight": np.ascontiguousarray(weight, dtype=np.float64),
+            "spacing": np.ascontiguousarray(spacing, dtype=np.float64),
+            "base": np.full((m, 2), np.iinfo(np.int64).min, dtype=np.int64),
+            "state": np.zeros((6, n)), "base_new": np.zeros((m, 2), dtype=np.int64),
+            "out": np.zeros(4),
+        }
+        self.state = self._arrays["state"]
+        self.base_new = self._arrays["base_new"]
+        self.out = self._arrays["out"]
+        ctx = Coupling(n=n, m=m, ncells=0, has_prev=0, ds=filament.ds, angle=filament.angle,
+                       root=filament._root_stiffness, anchor_x=float(filament.anchor[0]),
+                       anchor_y=float(filament.anchor[1]), blow_y=0.0)
+        for name, array in self._arrays.items():
+            setattr(ctx, name, _pointer(array))
+        ctx.state_out = _pointer(self.state[4])
+        self.ctx = ctx
+        self._ref = ctypes.byref(ctx)
+        self.filament = filament
+
+    def set_support(self, base: np.ndarray, columns: np.ndarray, pull: np.ndarray,
+                    force_offsets: np.ndarray) -> None:
+        """The markers' nearest cells (m, 2), their 9 support cells' columns (m, 9) in the
+        support-cell list, each support cell's 9 pull offsets and 2 force offsets."""
+        arrays = self._arrays
+        arrays["base"] = np.ascontiguousarray(base, dtype=np.int64)
+        arrays["col"] = np.ascontiguousarray(columns, dtype=np.int64).reshape(-1, 9)
+        arrays["pull"] = np.ascontiguousarray(pull, dtype=np.int64)
+        arrays["foff"] = np.ascontiguousarray(force_offsets, dtype=np.int64)
+        for name in ("base", "col", "pull", "foff"):
+            setattr(self.ctx, name, _pointer(arrays[name]))
+        self.ctx.ncells = len(arrays["pull"])
+
+    def step(self, pdfs_address: int, force_address: int, blow_y: float) -> int:
+        """One coupled step from the filament's state; returns the C function's code (the
+        new angles and rates are in ``state[4]``, ``state[5]``)."""
+        f = self.filament
+        state, ctx = self.state, self.ctx
+        state[0] = f.theta
+        state[1] = f.omega
+        previous = f._previous
+        if previous is None:
+            ctx.has_prev = 0
+        else:
+            ctx.has_prev = 1
+            state[2] = previous[0]
+            state[3] = previous[1]
+        ctx.blow_y = blow_y
+        return self._function(self._ref, pdfs_address, force_address)
