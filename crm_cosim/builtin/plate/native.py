@@ -50,7 +50,10 @@ typedef struct {
     double *state_out;     /* rows 4 and 5 of state */
     int64_t *base_new;     /* m x 2: the nearest cells when they differ from base */
     double *out;           /* marker force summed (x, y), the velocity jet's share (x, y) */
+    void *gesv;            /* LAPACK's dgesv (scipy's), or NULL: the LU below */
 } coupling_t;
+
+typedef void (*gesv_t)(int *, int *, double *, int *, int *, double *, int *, int *);
 
 static double roma(double r) {
     r = fabs(r);
@@ -158,7 +161,7 @@ int64_t coupled_step(coupling_t *c, const double *pdfs, double *force) {
     const double *theta_prev = c->state + 2 * n, *omega_prev = c->state + 3 * n;
     size_t doubles = (size_t)(2 * n1 + 2 * m + 6 * m + 9 * m + 2 * m * m + 5 * nc + m
                               + 2 * m + 2 * m + 2 * n1 + n1 * n1 + n1 * n + n * n * 4
-                              + 8 * n + 2 * m + 2 * m);
+                              + 8 * n + 2 * m + 2 * m + n * n);
     double *work = (double *)malloc(doubles * sizeof(double));
     int64_t *piv = (int64_t *)malloc((size_t)(n > m ? n : m) * sizeof(int64_t));
     if (!work || !piv) { free(work); free(piv); return -2; }
@@ -170,7 +173,7 @@ int64_t coupled_step(coupling_t *c, const double *pdfs, double *force) {
     double *cent = mass + n * n, *cosines = cent + n * n, *sys = cosines + n * n;
     double *sn = sys + n * n, *cs = sn + n, *ta = cs + n, *tb = ta + n, *ws = tb + n;
     double *rhs = ws + n, *tnew = rhs + n, *wnew = tnew + n, *targ = wnew + n;
-    double *corr = targ + 2 * m;
+    double *corr = targ + 2 * m, *sys_t = corr + 2 * m;
     double *spread = vel; /* reused: the cell velocities are not needed after predict */
     int64_t changed = 0, info;
 
@@ -191,8 +194,12 @@ int64_t coupled_step(coupling_t *c, const double *pdfs, double *force) {
         for (int64_t a = 0; a < 3; a++)
             for (int64_t b = 0; b < 3; b++)
                 w[9 * k + 3 * a + b] = phi[6 * k + a] * phi[6 * k + 3 + b];
+    /* A = D D^T ds (columns scaled by the arc shares): with B = D D^T (symmetric, positive
+       definite, banded: markers about a cell apart), A^-1 = diag(1/ds) B^-1 by B's band
+       Cholesky factor L (kept in the lower triangle of amat). */
+    int64_t bw = 0;
     for (int64_t i = 0; i < m; i++)
-        for (int64_t j = 0; j < m; j++) {
+        for (int64_t j = 0; j <= i; j++) {
             int64_t dx = c->base[2 * j] - c->base[2 * i];
             int64_t dy = c->base[2 * j + 1] - c->base[2 * i + 1];
             double s = 0.0;
@@ -203,15 +210,52 @@ int64_t coupled_step(coupling_t *c, const double *pdfs, double *force) {
                     for (int64_t b = 0; b < 3; b++) {
                         int64_t bj = b - dy;
                         if (bj < 0 || bj > 2) continue;
-                        s += w[9 * i + 3 * a + b] * (w[9 * j + 3 * aj + bj] * c->spacing[j]);
+                        s += w[9 * i + 3 * a + b] * w[9 * j + 3 * aj + bj];
                     }
                 }
             amat[i * m + j] = s;
-            inv[i * m + j] = i == j ? 1.0 : 0.0;
+            if (s != 0.0 && i - j > bw) bw = i - j;
         }
-    info = lu(amat, piv, m);
-    if (info) { free(work); free(piv); return 1000000 + info; }
-    lu_solve(amat, piv, m, inv, m);
+    for (int64_t j = 0; j < m; j++) {
+        int64_t k0 = j - bw > 0 ? j - bw : 0;
+        double d = amat[j * m + j];
+        for (int64_t k = k0; k < j; k++) d -= amat[j * m + k] * amat[j * m + k];
+        if (!(d > 0.0)) { free(work); free(piv); return 1000000 + j + 1; }
+        d = sqrt(d);
+        amat[j * m + j] = d;
+        int64_t i1 = j + bw < m - 1 ? j + bw : m - 1;
+        for (int64_t i = j + 1; i <= i1; i++) {
+            int64_t ki = i - bw > 0 ? i - bw : 0;
+            double v = amat[i * m + j];
+            for (int64_t k = ki > k0 ? ki : k0; k < j; k++) v -= amat[i * m + k] * amat[j * m + k];
+            amat[i * m + j] = v / d;
+        }
+    }
+    for (int64_t i = 0; i < m * m; i++) inv[i] = 0.0;
+    for (int64_t i = 0; i < m; i++) {  /* inv = L^-1 */
+        double *ri = inv + i * m;
+        ri[i] = 1.0;
+        for (int64_t k = i - bw > 0 ? i - bw : 0; k < i; k++) {
+            double l = amat[i * m + k];
+            const double *rk = inv + k * m;
+            for (int64_t r = 0; r <= k; r++) ri[r] -= l * rk[r];
+        }
+        double d = amat[i * m + i];
+        for (int64_t r = 0; r <= i; r++) ri[r] /= d;
+    }
+    for (int64_t i = m - 1; i >= 0; i--) {  /* inv = L^-T L^-1 = B^-1, then diag(1/ds) */
+        double *ri = inv + i * m;
+        int64_t k1 = i + bw < m - 1 ? i + bw : m - 1;
+        for (int64_t k = i + 1; k <= k1; k++) {
+            double u = amat[k * m + i];
+            const double *rk = inv + k * m;
+            for (int64_t r = 0; r < m; r++) ri[r] -= u * rk[r];
+        }
+        double d = amat[i * m + i];
+        for (int64_t r = 0; r < m; r++) ri[r] /= d;
+    }
+    for (int64_t i = 0; i < m; i++)
+        for (int64_t r = 0; r < m; r++) inv[i * m + r] /= c->spacing[i];
 
     /* --- predict: the flow at the support cells and at the markers */
     for (int64_t q = 0; q < nc; q++) {
@@ -273,10 +317,10 @@ int64_t coupled_step(coupling_t *c, const double *pdfs, double *force) {
             g[(p + 1) * n1 + q] += a1 * c->map_w[2 * j];
             g[(p + 1) * n1 + q + 1] += a1 * c->map_w[2 * j + 1];
         }
-    for (int64_t k = 0; k < n1; k++) {  /* h_sum[k][j] = sum_{l > j} G[k][l] */
-        double s = 0.0;
-        for (int64_t j = n - 1; j >= 0; j--) { s += g[k * n1 + j + 1]; h_sum[k * n + j] = s; }
-    }
+    /* V[i][l] = sum_{k > i} G[k][l]: whole rows at a time */
+    for (int64_t i = n - 1; i >= 0; i--)
+        for (int64_t l = 0; l < n1; l++)
+            h_sum[i * n1 + l] = g[(i + 1) * n1 + l] + (i + 1 < n ? h_sum[(i + 1) * n1 + l] : 0.0);
 
     /* --- the filament: BDF2 (backward Euler first), as Filament.step */
     double h;
@@ -294,13 +338,9 @@ int64_t coupled_step(coupling_t *c, const double *pdfs, double *force) {
         a = theta; b = omega; h = 1.0;
     }
     for (int64_t i = 0; i < n; i++) { cs[i] = cos(ta[i]); sn[i] = sin(ta[i]); }
-    for (int64_t i = 0; i < n; i++)
-        for (int64_t j = 0; j < n; j++) {
-            double re = cs[i] * cs[j] + sn[i] * sn[j];
-            double im = sn[i] * cs[j] - cs[i] * sn[j];
-            double t = c->tail[i * n + j];
-            mass[i * n + j] = t * re; cent[i * n + j] = t * -im; cosines[i * n + j] = re;
-        }
+    for (int64_t j = n - 1; j >= 0; j--)  /* R[i][j] = sum_{l > j} V[i][l], in sys */
+        for (int64_t i = 0; i < n; i++)
+            sys[i * n + j] = h_sum[i * n1 + j + 1] + (j + 1 < n ? sys[i * n + j + 1] : 0.0);
     {
         double bx = 0.0, by = 0.0;
         for (int64_t i = n - 1; i >= 0; i--) {  /* generalized forces Q */
@@ -308,32 +348,39 @@ int64_t coupled_step(coupling_t *c, const double *pdfs, double *force) {
             rhs[i] = c->ds * (-sn[i] * bx + cs[i] * by);
         }
     }
-    for (int64_t i = 0; i < n; i++) {
-        double cen = 0.0, el = 0.0, mb = 0.0;
-        for (int64_t j = 0; j < n; j++) {
-            cen += cent[i * n + j] * (ws[j] * ws[j]);
-            el += c->stiffness[i * n + j] * a[j];
-            mb += mass[i * n + j] * b[j];
-        }
-        double elastic = -el + (i == 0 ? c->root * c->angle : 0.0);
-        double load = rhs[i] + cen;
-        rhs[i] = mb + h * (load + elastic);
-    }
     {
+        /* M = S cos(theta_i - theta_j), the centripetal S sin(theta_j - theta_i); the
+           system M + h^2 K + h R cos ds^2 (row-major in sys, or column-major for LAPACK) */
         double dd = c->ds * c->ds, hh = h * h;
-        for (int64_t i = n - 1; i >= 0; i--)  /* R[i][j] = sum_{k > i} h_sum[k][j] */
+        double *out_sys = c->gesv ? sys_t : sys;
+        int64_t si = c->gesv ? 1 : n, sj = c->gesv ? n : 1;
+        for (int64_t i = 0; i < n; i++) {
+            double cen = 0.0, el = 0.0, mb = 0.0;
+            const double *tail = c->tail + i * n, *stiff = c->stiffness + i * n;
+            const double *red = sys + i * n;
             for (int64_t j = 0; j < n; j++) {
-                double r = h_sum[(i + 1) * n + j] + (i + 1 < n ? sys[(i + 1) * n + j] : 0.0);
-                sys[i * n + j] = r;
+                double re = cs[i] * cs[j] + sn[i] * sn[j];
+                double im = sn[i] * cs[j] - cs[i] * sn[j];
+                double mass_ij = tail[j] * re;
+                cen += (tail[j] * -im) * (ws[j] * ws[j]);
+                el += stiff[j] * a[j];
+                mb += mass_ij * b[j];
+                out_sys[i * si + j * sj] = (mass_ij + hh * stiff[j]) + h * red[j] * re * dd;
             }
-        for (int64_t i = 0; i < n * n; i++) {
-            double red = sys[i];
-            sys[i] = (mass[i] + hh * c->stiffness[i]) + h * red * cosines[i] * dd;
+            double elastic = -el + (i == 0 ? c->root * c->angle : 0.0);
+            double load = rhs[i] + cen;
+            rhs[i] = mb + h * (load + elastic);
         }
     }
-    info = lu(sys, piv, n);
+    if (c->gesv) {
+        int order = (int)n, one = 1, status = 0;
+        ((gesv_t)c->gesv)(&order, &one, sys_t, &order, (int *)piv, rhs, &order, &status);
+        info = status;
+    } else {
+        info = lu(sys, piv, n);
+        if (!info) lu_solve(sys, piv, n, rhs, 1);
+    }
     if (info) { free(work); free(piv); return info; }
-    lu_solve(sys, piv, n, rhs, 1);
     for (int64_t i = 0; i < n; i++) {
         c->state_out[n + i] = rhs[i];
         c->state_out[i] = a[i] + h * rhs[i];
@@ -385,7 +432,7 @@ class Coupling(ctypes.Structure):
                                                  "anchor_y", "blow_y")] \
         + [(name, ctypes.c_void_p) for name in (
             "tail", "stiffness", "map_w", "weight", "spacing", "map_p", "base", "col",
-            "pull", "foff", "state", "state_out", "base_new", "out")]
+            "pull", "foff", "state", "state_out", "base_new", "out", "gesv")]
 
 
 def cache_dir() -> Path:
@@ -427,6 +474,24 @@ def compile_library(source: str = C_SOURCE, compiler: str | None = None,
     return lib
 
 
+def lapack_gesv() -> int | None:
+    """The address of scipy's LAPACK ``dgesv`` (what ``Filament.step`` calls), or ``None``
+    without scipy."""
+    try:
+        from scipy.linalg import cython_lapack
+    except ImportError:  # pragma: no cover - a stand-alone FMU host without scipy
+        return None
+    capsule = cython_lapack.__pyx_capi__.get("dgesv")
+    if capsule is None:  # pragma: no cover
+        return None
+    api = ctypes.pythonapi
+    api.PyCapsule_GetName.restype = ctypes.c_char_p
+    api.PyCapsule_GetName.argtypes = [ctypes.py_object]
+    api.PyCapsule_GetPointer.restype = ctypes.c_void_p
+    api.PyCapsule_GetPointer.argtypes = [ctypes.py_object, ctypes.c_char_p]
+    return api.PyCapsule_GetPointer(capsule, api.PyCapsule_GetName(capsule))
+
+
 @functools.cache
 def library() -> ctypes.CDLL | None:
     """The compiled coupling (once per process), or ``None`` without a working compiler
@@ -448,7 +513,7 @@ class NativeCoupling:
     """
 
     def __init__(self, lib: ctypes.CDLL, filament: object, mapping: np.ndarray,
-                 weight: np.ndarray, spacing: np.ndarray) -> None:
+                 weight: np.ndarray, spacing: np.ndarray, lapack: bool = True) -> None:
         n, m = filament.n_segments, mapping.shape[0]
         p = np.array([int(np.flatnonzero(row).min()) for row in mapping], dtype=np.int64)
         p = np.minimum(p, n - 1)
@@ -478,6 +543,9 @@ class NativeCoupling:
         for name, array in self._arrays.items():
             setattr(ctx, name, _pointer(array))
         ctx.state_out = _pointer(self.state[4])
+        ctx.gesv = lapack_gesv() if lapack else None
+        #: Whether the filament's system is solved by LAPACK (else by the C code's LU).
+        self.lapack = bool(ctx.gesv)
         self.ctx = ctx
         self._ref = ctypes.byref(ctx)
         self.filament = filament
