@@ -68,6 +68,27 @@ static double roma(double r) {
     return 0.0;
 }
 
+/* y -= a x (AVX2 where the CPU has it; no contraction, so every variant rounds alike) */
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+__attribute__((target_clones("avx2", "default")))
+#endif
+static void axpy(double *restrict y, const double *restrict x, double a, int64_t len) {
+    for (int64_t j = 0; j < len; j++) y[j] -= a * x[j];
+}
+
+/* sum_j x_j y_j in four interleaved partial sums (vectorisable, same order in every variant) */
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+__attribute__((target_clones("avx2", "default")))
+#endif
+static double dot(const double *restrict x, const double *restrict y, int64_t len) {
+    double s[4] = {0.0, 0.0, 0.0, 0.0};
+    int64_t j = 0;
+    for (; j + 4 <= len; j += 4)
+        for (int r = 0; r < 4; r++) s[r] += x[j + r] * y[j + r];
+    for (; j < len; j++) s[0] += x[j] * y[j];
+    return (s[0] + s[1]) + (s[2] + s[3]);
+}
+
 /* LU with partial pivoting (row-major, in place, as LAPACK's getrf: first largest |a|);
    returns 0 or the 1-based index of the first zero pivot. */
 static int64_t lu(double *a, int64_t *piv, int64_t n) {
@@ -89,10 +110,7 @@ static int64_t lu(double *a, int64_t *piv, int64_t n) {
         for (int64_t i = k + 1; i < n; i++) {
             double l = a[i * n + k] * inv;
             a[i * n + k] = l;
-            if (l != 0.0) {
-                double *ri = a + i * n, *rk = a + k * n;
-                for (int64_t j = k + 1; j < n; j++) ri[j] -= l * rk[j];
-            }
+            if (l != 0.0) axpy(a + i * n + k + 1, a + k * n + k + 1, l, n - k - 1);
         }
     }
     return info;
@@ -160,7 +178,7 @@ int64_t coupled_step(coupling_t *c, const double *pdfs, double *force) {
     const double *theta = c->state, *omega = c->state + n;
     const double *theta_prev = c->state + 2 * n, *omega_prev = c->state + 3 * n;
     size_t doubles = (size_t)(2 * n1 + 2 * m + 6 * m + 9 * m + 2 * m * m + 5 * nc + m
-                              + 2 * m + 2 * m + 2 * n1 + n1 * n1 + n1 * n + n * n * 4
+                              + 2 * m + 2 * m + 2 * n1 + n1 * n1 + n1 * (n > m ? n : m) + n * n * 4
                               + 8 * n + 2 * m + 2 * m + n * n);
     double *work = (double *)malloc(doubles * sizeof(double));
     int64_t *piv = (int64_t *)malloc((size_t)(n > m ? n : m) * sizeof(int64_t));
@@ -169,7 +187,7 @@ int64_t coupled_step(coupling_t *c, const double *pdfs, double *force) {
     double *amat = w + 9 * m, *inv = amat + m * m, *rho = inv + m * m;
     double *vel = rho + nc, *present = vel + 2 * nc, *mrho = present + 2 * nc;
     double *pred = mrho + m, *fc = pred + 2 * m, *fnodes = fc + 2 * m;
-    double *g = fnodes + 2 * n1, *h_sum = g + n1 * n1, *mass = h_sum + n1 * n;
+    double *g = fnodes + 2 * n1, *h_sum = g + n1 * n1, *mass = h_sum + n1 * (n > m ? n : m);
     double *cent = mass + n * n, *cosines = cent + n * n, *sys = cosines + n * n;
     double *sn = sys + n * n, *cs = sn + n, *ta = cs + n, *tb = ta + n, *ws = tb + n;
     double *rhs = ws + n, *tnew = rhs + n, *wnew = tnew + n, *targ = wnew + n;
@@ -305,18 +323,22 @@ int64_t coupled_step(coupling_t *c, const double *pdfs, double *force) {
             fnodes[2 * p + 2 + ax] += c->map_w[2 * k + 1] * fc[2 * k + ax];
         }
     }
-    memset(g, 0, (size_t)(n1 * n1) * sizeof(double));  /* G = mapping^T C mapping */
-    for (int64_t i = 0; i < m; i++)
+    /* G = mapping^T C mapping, as mapping^T (C mapping); C mapping in h_sum (m x n1) */
+    memset(g, 0, (size_t)(n1 * n1) * sizeof(double));
+    memset(h_sum, 0, (size_t)(m * n1) * sizeof(double));
+    for (int64_t i = 0; i < m; i++) {
+        double *t = h_sum + i * n1;
         for (int64_t j = 0; j < m; j++) {
             double v = comp[i * m + j];
-            if (v == 0.0) continue;
-            int64_t p = c->map_p[i], q = c->map_p[j];
-            double a0 = c->map_w[2 * i] * v, a1 = c->map_w[2 * i + 1] * v;
-            g[p * n1 + q] += a0 * c->map_w[2 * j];
-            g[p * n1 + q + 1] += a0 * c->map_w[2 * j + 1];
-            g[(p + 1) * n1 + q] += a1 * c->map_w[2 * j];
-            g[(p + 1) * n1 + q + 1] += a1 * c->map_w[2 * j + 1];
+            t[c->map_p[j]] += v * c->map_w[2 * j];
+            t[c->map_p[j] + 1] += v * c->map_w[2 * j + 1];
         }
+    }
+    for (int64_t i = 0; i < m; i++) {
+        int64_t p = c->map_p[i];
+        axpy(g + p * n1, h_sum + i * n1, -c->map_w[2 * i], n1);
+        axpy(g + (p + 1) * n1, h_sum + i * n1, -c->map_w[2 * i + 1], n1);
+    }
     /* V[i][l] = sum_{k > i} G[k][l]: whole rows at a time */
     for (int64_t i = n - 1; i >= 0; i--)
         for (int64_t l = 0; l < n1; l++)
@@ -354,19 +376,26 @@ int64_t coupled_step(coupling_t *c, const double *pdfs, double *force) {
         double dd = c->ds * c->ds, hh = h * h;
         double *out_sys = c->gesv ? sys_t : sys;
         int64_t si = c->gesv ? 1 : n, sj = c->gesv ? n : 1;
+        double *re = mass, *mrow = mass + n, *crow = mass + 2 * n, *w2 = mass + 3 * n;
+        for (int64_t j = 0; j < n; j++) w2[j] = ws[j] * ws[j];
         for (int64_t i = 0; i < n; i++) {
-            double cen = 0.0, el = 0.0, mb = 0.0;
             const double *tail = c->tail + i * n, *stiff = c->stiffness + i * n;
             const double *red = sys + i * n;
+            double ci = cs[i], si_ = sn[i];
             for (int64_t j = 0; j < n; j++) {
-                double re = cs[i] * cs[j] + sn[i] * sn[j];
-                double im = sn[i] * cs[j] - cs[i] * sn[j];
-                double mass_ij = tail[j] * re;
-                cen += (tail[j] * -im) * (ws[j] * ws[j]);
-                el += stiff[j] * a[j];
-                mb += mass_ij * b[j];
-                out_sys[i * si + j * sj] = (mass_ij + hh * stiff[j]) + h * red[j] * re * dd;
+                double r = ci * cs[j] + si_ * sn[j];
+                double im = si_ * cs[j] - ci * sn[j];
+                re[j] = r;
+                mrow[j] = tail[j] * r;
+                crow[j] = tail[j] * -im;
             }
+            double cen = dot(crow, w2, n), el = dot(stiff, a, n), mb = dot(mrow, b, n);
+            if (c->gesv)
+                for (int64_t j = 0; j < n; j++)
+                    sys_t[j * n + i] = (mrow[j] + hh * stiff[j]) + h * red[j] * re[j] * dd;
+            else
+                for (int64_t j = 0; j < n; j++)
+                    sys[i * n + j] = (mrow[j] + hh * stiff[j]) + h * red[j] * re[j] * dd;
             double elastic = -el + (i == 0 ? c->root * c->angle : 0.0);
             double load = rhs[i] + cen;
             rhs[i] = mb + h * (load + elastic);
@@ -513,7 +542,7 @@ class NativeCoupling:
     """
 
     def __init__(self, lib: ctypes.CDLL, filament: object, mapping: np.ndarray,
-                 weight: np.ndarray, spacing: np.ndarray, lapack: bool = True) -> None:
+                 weight: np.ndarray, spacing: np.ndarray, lapack: bool = False) -> None:
         n, m = filament.n_segments, mapping.shape[0]
         p = np.array([int(np.flatnonzero(row).min()) for row in mapping], dtype=np.int64)
         p = np.minimum(p, n - 1)
