@@ -2,7 +2,8 @@
 
 Prints, measured in one process with the runs interleaved (best of several repeats):
 * the solver step of the rigid plate (bounce-back staircase) and of the flexible plate
-  (immersed boundary + filament, strongly coupled), and their ratio;
+  (immersed boundary + filament, strongly coupled) with the compiled coupling
+  (``native.py``) and with the numpy path, and their ratios to the rigid step;
 * the flexible step's parts: the full-lattice kernel, the forced kernel on the cells that
   carry a force, the immersed-boundary solve, the filament step;
 * with ``--scenario``, the wall time of ``scenarios/plate_high_lift.toml`` (spin-up cached).
@@ -61,24 +62,34 @@ def main() -> None:
     args = parser.parse_args()
     common = {"cells_per_chord": args.cells, "collision": args.collision,
               "threads": args.threads}
-    rigid = PlateFlow(structure="rigid", **common)
-    flexible = PlateFlow(structure="flexible", **common)
-    for flow in (rigid, flexible):  # compile, and leave the impulsive start behind
+    flows = {"rigid": PlateFlow(structure="rigid", **common),
+             "flexible": PlateFlow(structure="flexible", **common),
+             "flexible, numpy": PlateFlow(structure="flexible", **common)}
+    flows["flexible, numpy"].native_coupling = False
+    if not flows["flexible"].native_coupling:
+        print("(no working C compiler: the compiled coupling is not available)")
+        del flows["flexible"]
+    for flow in flows.values():  # compile, and leave the impulsive start behind
         flow.advance(2.0)
-    best = {"rigid": np.inf, "flexible": np.inf}
+    best = dict.fromkeys(flows, np.inf)
     for _ in range(args.repeats):
-        best["rigid"] = min(best["rigid"], per_step(rigid, args.steps))
-        best["flexible"] = min(best["flexible"], per_step(flexible, args.steps))
-    nx, ny = rigid.nx, rigid.ny
+        for name, flow in flows.items():
+            best[name] = min(best[name], per_step(flow, args.steps))
+    nx, ny = flows["rigid"].nx, flows["rigid"].ny
     print(f"plate step at {args.cells} cells per chord ({nx} x {ny}, {args.collision}, "
           f"{args.threads} threads), best of {args.repeats} x {args.steps} steps:")
     for name, seconds in best.items():
-        print(f"  {name:9s} {seconds * 1e3:8.3f} ms/step  {nx * ny / seconds / 1e6:7.1f} MLUPS")
-    ratio = best["flexible"] / best["rigid"]
-    print(f"  flexible / rigid = {ratio:.3f}  (goal <= 1.15)")
-    print("flexible step parts (ms/step):")
-    for name, seconds in parts(flexible, args.steps).items():
-        print(f"  {name:30s} {seconds * 1e3:8.3f}")
+        print(f"  {name:16s} {seconds * 1e3:8.3f} ms/step  {nx * ny / seconds / 1e6:7.1f} MLUPS")
+    for name in best:
+        if name != "rigid":
+            print(f"  {name} / rigid = {best[name] / best['rigid']:.3f}  (goal <= 1.15)")
+    for name in best:
+        if name == "rigid":
+            continue
+        print(f"{name} step parts (ms/step, best of {args.repeats}):")
+        runs = [parts(flows[name], args.steps) for _ in range(args.repeats)]
+        for part in runs[0]:
+            print(f"  {part:30s} {min(run[part] for run in runs) * 1e3:8.3f}")
     if args.scenario:
         from crm_cosim.runner.run import run_scenario
         from crm_cosim.scenario import load_scenario

@@ -37,7 +37,6 @@ import numpy as np
 C_SOURCE = r"""
 #include <math.h>
 #include <stdint.h>
-#include <stdlib.h>
 #include <string.h>
 
 typedef struct {
@@ -51,6 +50,9 @@ typedef struct {
     int64_t *base_new;     /* m x 2: the nearest cells when they differ from base */
     double *out;           /* marker force summed (x, y), the velocity jet's share (x, y) */
     void *gesv;            /* LAPACK's dgesv (scipy's), or NULL: the LU below */
+    double *work;          /* scratch: work_size doubles (at least work_doubles()) */
+    int64_t *pivots;       /* scratch: max(n, m) */
+    int64_t work_size;
 } coupling_t;
 
 typedef void (*gesv_t)(int *, int *, double *, int *, int *, double *, int *, int *);
@@ -170,6 +172,13 @@ static void to_markers(const coupling_t *c, const double *nodes, double *markers
     }
 }
 
+/* The doubles of scratch space coupled_step needs. */
+int64_t work_doubles(const coupling_t *c) {
+    int64_t n = c->n, m = c->m, nc = c->ncells, n1 = n + 1;
+    return 2 * n1 + 2 * m + 6 * m + 9 * m + 2 * m * m + 5 * nc + m + 2 * m + 2 * m + 2 * n1
+           + n1 * n1 + n1 * (n > m ? n : m) + n * n * 4 + 8 * n + 2 * m + 2 * m + n * n;
+}
+
 /* One coupled step.  Returns 0; -1 when the markers' nearest cells are no longer `base`
    (then base_new holds them and nothing else was done); -2 out of memory; k > 0 when the
    filament's system is singular (k is LAPACK's info). */
@@ -177,12 +186,9 @@ int64_t coupled_step(coupling_t *c, const double *pdfs, double *force) {
     const int64_t n = c->n, m = c->m, nc = c->ncells, n1 = n + 1;
     const double *theta = c->state, *omega = c->state + n;
     const double *theta_prev = c->state + 2 * n, *omega_prev = c->state + 3 * n;
-    size_t doubles = (size_t)(2 * n1 + 2 * m + 6 * m + 9 * m + 2 * m * m + 5 * nc + m
-                              + 2 * m + 2 * m + 2 * n1 + n1 * n1 + n1 * (n > m ? n : m) + n * n * 4
-                              + 8 * n + 2 * m + 2 * m + n * n);
-    double *work = (double *)malloc(doubles * sizeof(double));
-    int64_t *piv = (int64_t *)malloc((size_t)(n > m ? n : m) * sizeof(int64_t));
-    if (!work || !piv) { free(work); free(piv); return -2; }
+    if (c->work_size < work_doubles(c)) return -2;
+    double *work = c->work;
+    int64_t *piv = c->pivots;
     double *nodes = work, *pos = nodes + 2 * n1, *phi = pos + 2 * m, *w = phi + 6 * m;
     double *amat = w + 9 * m, *inv = amat + m * m, *rho = inv + m * m;
     double *vel = rho + nc, *present = vel + 2 * nc, *mrho = present + 2 * nc;
@@ -202,7 +208,7 @@ int64_t coupled_step(coupling_t *c, const double *pdfs, double *force) {
         c->base_new[k] = (int64_t)rint(pos[k]);
         if (c->base_new[k] != c->base[k]) changed = 1;
     }
-    if (changed) { free(work); free(piv); return -1; }
+    if (changed) { return -1; }
     for (int64_t k = 0; k < m; k++)
         for (int64_t ax = 0; ax < 2; ax++)
             for (int64_t j = 0; j < 3; j++)
@@ -238,7 +244,7 @@ int64_t coupled_step(coupling_t *c, const double *pdfs, double *force) {
         int64_t k0 = j - bw > 0 ? j - bw : 0;
         double d = amat[j * m + j];
         for (int64_t k = k0; k < j; k++) d -= amat[j * m + k] * amat[j * m + k];
-        if (!(d > 0.0)) { free(work); free(piv); return 1000000 + j + 1; }
+        if (!(d > 0.0)) { return 1000000 + j + 1; }
         d = sqrt(d);
         amat[j * m + j] = d;
         int64_t i1 = j + bw < m - 1 ? j + bw : m - 1;
@@ -409,7 +415,7 @@ int64_t coupled_step(coupling_t *c, const double *pdfs, double *force) {
         info = lu(sys, piv, n);
         if (!info) lu_solve(sys, piv, n, rhs, 1);
     }
-    if (info) { free(work); free(piv); return info; }
+    if (info) { return info; }
     for (int64_t i = 0; i < n; i++) {
         c->state_out[n + i] = rhs[i];
         c->state_out[i] = a[i] + h * rhs[i];
@@ -445,7 +451,6 @@ int64_t coupled_step(coupling_t *c, const double *pdfs, double *force) {
         force[c->foff[2 * q + 1]] = present[2 * q + 1] + (2.0 * rho[q]) * spread[2 * q + 1];
     }
     c->out[0] = fx; c->out[1] = fy; c->out[2] = 0.0; c->out[3] = jet;
-    free(work); free(piv);
     return 0;
 }
 """
@@ -461,7 +466,8 @@ class Coupling(ctypes.Structure):
                                                  "anchor_y", "blow_y")] \
         + [(name, ctypes.c_void_p) for name in (
             "tail", "stiffness", "map_w", "weight", "spacing", "map_p", "base", "col",
-            "pull", "foff", "state", "state_out", "base_new", "out", "gesv")]
+            "pull", "foff", "state", "state_out", "base_new", "out", "gesv", "work",
+            "pivots")] + [("work_size", ctypes.c_int64)]
 
 
 def cache_dir() -> Path:
@@ -500,6 +506,8 @@ def compile_library(source: str = C_SOURCE, compiler: str | None = None,
         return None
     function.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
     function.restype = ctypes.c_int64
+    lib.work_doubles.argtypes = [ctypes.c_void_p]
+    lib.work_doubles.restype = ctypes.c_int64
     return lib
 
 
@@ -553,6 +561,7 @@ class NativeCoupling:
         if np.any(others):
             raise ValueError("native coupling: a marker must depend on two neighbouring nodes")
         self._function = lib.coupled_step
+        self._work_doubles = lib.work_doubles
         self._arrays = {  # kept alive: the context points into them
             "tail": np.ascontiguousarray(filament._tail_mass, dtype=np.float64),
             "stiffness": np.ascontiguousarray(filament.stiffness_matrix, dtype=np.float64),
@@ -561,7 +570,8 @@ class NativeCoupling:
             "spacing": np.ascontiguousarray(spacing, dtype=np.float64),
             "base": np.full((m, 2), np.iinfo(np.int64).min, dtype=np.int64),
             "state": np.zeros((6, n)), "base_new": np.zeros((m, 2), dtype=np.int64),
-            "out": np.zeros(4),
+            "out": np.zeros(4), "pivots": np.zeros(max(n, m), dtype=np.int64),
+            "work": np.zeros(0),
         }
         self.state = self._arrays["state"]
         self.base_new = self._arrays["base_new"]
@@ -577,6 +587,7 @@ class NativeCoupling:
         self.lapack = bool(ctx.gesv)
         self.ctx = ctx
         self._ref = ctypes.byref(ctx)
+        self._reserve()
         self.filament = filament
 
     def set_support(self, base: np.ndarray, columns: np.ndarray, pull: np.ndarray,
@@ -591,6 +602,15 @@ class NativeCoupling:
         for name in ("base", "col", "pull", "foff"):
             setattr(self.ctx, name, _pointer(arrays[name]))
         self.ctx.ncells = len(arrays["pull"])
+        self._reserve()
+
+    def _reserve(self) -> None:
+        """Enough scratch space for the current support."""
+        size = self._work_doubles(self._ref)
+        if size > len(self._arrays["work"]):
+            self._arrays["work"] = np.zeros(size)
+            self.ctx.work = _pointer(self._arrays["work"])
+            self.ctx.work_size = size
 
     def step(self, pdfs_address: int, force_address: int, blow_y: float) -> int:
         """One coupled step from the filament's state; returns the C function's code (the

@@ -910,7 +910,7 @@ class PlateFlow:
             code = coupling.step(address, self._force_address, blow)
         if code != 0:
             if code == -2:
-                raise MemoryError("plate coupling: out of memory")
+                raise RuntimeError("plate coupling: too little scratch space")
             raise PlateParameterError(
                 f"plate structure failed at t={self.time:.3f} c/U (the coupled system is "
                 f"singular, code {code}); lower the jet velocity ratio or stiffen the plate")
