@@ -1,8 +1,8 @@
 """Build the plate FMU (FMI 2.0 Co-Simulation) from the sources in this package.
 
 The FMU is a pythonfmu slave (``plate_fmu.py``) with a copy of the solver (``solver.py``,
-``structure.py`` and ``immersed.py`` as ``resources/plate_*.py``), so a host that cannot
-import ``crm_cosim`` still runs it (it needs Python with numpy and lbmpy).
+``structure.py``, ``immersed.py`` and ``native.py`` as ``resources/plate_*.py``), so a host
+that cannot import ``crm_cosim`` still runs it (it needs Python with numpy and lbmpy).
 """
 
 from __future__ import annotations
@@ -69,7 +69,7 @@ def build_plate_fmu_to(target: Path | str) -> None:
         script = work / "plate_fmu.py"
         shutil.copy2(HERE / "plate_fmu.py", script)
         resources = []
-        for module in ("solver", "structure", "immersed"):
+        for module in ("solver", "structure", "immersed", "native"):
             resources.append(work / f"plate_{module}.py")
             shutil.copy2(HERE / f"{module}.py", resources[-1])
         try:

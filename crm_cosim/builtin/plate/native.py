@@ -15,8 +15,12 @@ on disk under a hash of the source and the command (``$CRM_COSIM_CACHE_DIR/plate
 or ``~/.cache/crm-cosim/plate/native``); :func:`library` returns ``None`` when no compiler
 works (or ``CRM_COSIM_PLATE_NATIVE=0``), and the solver then keeps the numpy path.
 
-Only the standard library and numpy are needed, so the plate FMU ships a copy of it
-(``resources/plate_native.py``).
+Only the standard library and numpy are needed (scipy's LAPACK optionally), so the plate
+FMU ships a copy of it (``resources/plate_native.py``).
+
+Why this module is long: the C source is one string here (the FMU ships this one file, and
+the source's hash keys the compiled library), next to the loader and the context that
+mirror its structure.
 """
 
 from __future__ import annotations

@@ -34,9 +34,10 @@ The solver behind the built-in ``plate`` FMU (paper Section 3.2, Appendix E).
   acoustic noise of the weakly compressible scheme; cut-off well above the shedding
   frequency).
 
-The module imports only numpy, sympy, lbmpy/pystencils and its two siblings, so the FMU
-ships copies of the three (``resources/plate_solver.py``, ``plate_structure.py``,
-``plate_immersed.py``).
+The module imports only numpy, sympy, lbmpy/pystencils and its three siblings, so the FMU
+ships copies of the four (``resources/plate_solver.py``, ``plate_structure.py``,
+``plate_immersed.py``, ``plate_native.py``: the immersed boundary and the filament's coupled
+step compiled as one C function, cached on disk; the numpy path without a C compiler).
 
 Why this module is long: the plate FMU ships it as a resource that must run without
 crm_cosim installed, so the solver, its generated kernels, the coupling of the plate and the
@@ -769,6 +770,7 @@ class PlateFlow:
         cfg = self.config
         self._force: np.ndarray | None = None
         self._ib: ImmersedBoundary | None = None
+        self._native: native.NativeCoupling | None = None
         self._ib_cells: np.ndarray | None = None
         self._n_plate_markers = 0
         self._box_bounds: tuple[int, int, int, int] | None = None
@@ -801,7 +803,6 @@ class PlateFlow:
         self._ib = ImmersedBoundary(np.concatenate(spacing), strides, self._force.shape)
         self._force_flat = self._force.ravel(order="F")  # a view: the field is F-contiguous
         self._pdfs_flat = {id(a): flat_view(a) for a in (self._src, self._dst)}
-        self._native: native.NativeCoupling | None = None
         self.native_coupling = True
 
     @property
