@@ -209,7 +209,14 @@ def test_a_failing_structure_step_is_one_plate_error(coarse_flow, monkeypatch):
         raise ValueError("filament step: the system matrix is singular (LAPACK info 3)")
 
     monkeypatch.setattr(coarse_flow.filament, "step", singular)
+    native = coarse_flow._native
+    monkeypatch.setattr(coarse_flow, "_native", None)  # the numpy path calls filament.step
     with pytest.raises(PlateParameterError, match=r"plate structure failed at t=80\.000 c/U")\
             as info:
         coarse_flow.advance(0.05)
     assert "\n" not in str(info.value)
+    if native is not None:  # the compiled coupling reports a singular system the same way
+        monkeypatch.setattr(coarse_flow, "_native", native)
+        monkeypatch.setattr(native, "step", lambda *args: 3)
+        with pytest.raises(PlateParameterError, match=r"plate structure failed at t=80\.000"):
+            coarse_flow.advance(0.05)
