@@ -91,10 +91,10 @@ def test_model_oscillates_near_the_shedding_frequency(log):
 def test_model_predicts_one_convective_time_ahead(log):
     """Fitted on the first 30 c/U, the 1 c/U-ahead errors on the last 10 beat the trivial
     predictors computed here: the training mean, and persistence (x(t + 1) = x(t), which
-    is worse than the mean at 1/4 of a shedding period).  Measured on the shipped log:
-    NRMSE 0.66, 0.94, 0.87 against the better trivial 1.04, 0.98, 1.04 (the former
-    training signal gave 1.30, 1.21, 1.28: worse than the mean); C_L_dot is only just
-    better than its mean."""
+    is worse than the mean at 1/4 of a shedding period).  Measured on the shipped log (the
+    flexible plate's, forces filtered at 1 U/c): NRMSE 0.16, 0.19, 0.55 against the
+    better trivial 1.10, 1.04, 1.01 (the rigid plate's log with the former training
+    signal gave 1.30, 1.21, 1.28: worse than the mean)."""
     n_train = round(30.0 / LOG_STEP)
     model = fit(log, n_train)
     starts = range(n_train, len(log.time) - N_H, 5)
