@@ -76,7 +76,8 @@ def main() -> None:
           f"{'fallbacks':>9s} {'/SS':>6s} {'max |dJ|/J':>11s}")
     medians: dict[tuple[str, str], list[float]] = {}
     builds = []
-    os.environ["CRM_COSIM_CACHE_DIR"] = tempfile.mkdtemp(prefix="bench-mpc-cache-")
+    cache = tempfile.TemporaryDirectory(prefix="bench-mpc-cache-")
+    os.environ["CRM_COSIM_CACHE_DIR"] = cache.name  # empty: the first MS build compiles
     for n_p in args.horizons:
         mpcs = {}
         for label, options in SOLVERS.items():
@@ -108,6 +109,7 @@ def main() -> None:
     for n_p, compiled, loaded, active in builds:
         print(f"MS build n_p={n_p:3d}: compiled in {compiled:5.2f} s, loaded from the cache "
               f"in {loaded:5.3f} s (compiled: {active})")
+    cache.cleanup()
 
 
 if __name__ == "__main__":

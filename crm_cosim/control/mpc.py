@@ -533,7 +533,7 @@ class ClusterMPC:
         # the rolled-out states (n_s, n_p + 1): the multiple-shooting cold start
         self._trajectory = ca.Function("trajectory", [w, p], [ca.horzcat(*states)])
         if self.formulation == "multiple_shooting":
-            nlp = self._multiple_shooting(step, stage, p)
+            nlp = self._multiple_shooting(step, stage, p.shape[0])
         else:
             nlp = {"x": w, "p": p, "f": cost}
             self._u_index = np.arange(n_c * n_u).reshape(n_c, n_u)
@@ -549,7 +549,7 @@ class ClusterMPC:
         return _StageCost(C, d, ca.DM(self.Q_features), ca.DM(self.R_u), ca.DM(self.R_du))
 
     def _multiple_shooting(self, step: ca.Function, stage: _StageCost,
-                           p_sx: ca.SX) -> dict[str, ca.MX]:
+                           n_parameters: int) -> dict[str, ca.MX]:
         """The multiple-shooting NLP over the same parameters as single shooting.
 
         The state is ``s = (y, u_before)``: the reduced state and the input applied
@@ -572,8 +572,8 @@ class ClusterMPC:
             [ca.vertcat(step(s_k[:n_y], u_k), u_k) - s_next,
              stage(s_next[:n_y], u_k, s_k[n_y:], target)])
 
-        p = ca.MX.sym("p", p_sx.shape[0])
-        z0, u_prev = p[:n_y], p[p_sx.shape[0] - n_u:]
+        p = ca.MX.sym("p", n_parameters)
+        z0, u_prev = p[:n_y], p[n_parameters - n_u:]
         T = ca.reshape(p[n_y: n_y + n_f * n_p], n_f, n_p)
         x = ca.MX.sym("x", n_c * (n_u + n_s) + (n_p - n_c) * n_s)
         moving = ca.reshape(x[: n_c * (n_u + n_s)], n_u + n_s, n_c)

@@ -180,7 +180,7 @@ static void to_markers(const coupling_t *c, const double *nodes, double *markers
 int64_t work_doubles(const coupling_t *c) {
     int64_t n = c->n, m = c->m, nc = c->ncells, n1 = n + 1;
     return 2 * n1 + 2 * m + 6 * m + 9 * m + 2 * m * m + 5 * nc + m + 2 * m + 2 * m + 2 * n1
-           + n1 * n1 + n1 * (n > m ? n : m) + n * n * 4 + 8 * n + 2 * m + 2 * m + n * n;
+           + n1 * n1 + n1 * (n > m ? n : m) + n * n * 2 + 8 * n + 2 * m + 2 * m + n * n;
 }
 
 /* One coupled step.  Returns 0; -1 when the markers' nearest cells are no longer `base`
@@ -198,7 +198,7 @@ int64_t coupled_step(coupling_t *c, const double *pdfs, double *force) {
     double *vel = rho + nc, *present = vel + 2 * nc, *mrho = present + 2 * nc;
     double *pred = mrho + m, *fc = pred + 2 * m, *fnodes = fc + 2 * m;
     double *g = fnodes + 2 * n1, *h_sum = g + n1 * n1, *mass = h_sum + n1 * (n > m ? n : m);
-    double *cent = mass + n * n, *cosines = cent + n * n, *sys = cosines + n * n;
+    double *sys = mass + n * n;
     double *sn = sys + n * n, *cs = sn + n, *ta = cs + n, *tb = ta + n, *ws = tb + n;
     double *rhs = ws + n, *tnew = rhs + n, *wnew = tnew + n, *targ = wnew + n;
     double *corr = targ + 2 * m, *sys_t = corr + 2 * m;
