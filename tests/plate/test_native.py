@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import os
+import shutil
+
 import numpy as np
 import pytest
 
 from crm_cosim.builtin.plate import native
-from crm_cosim.builtin.plate.solver import PlateFlow
+from crm_cosim.builtin.plate.immersed import ImmersedBoundary
+from crm_cosim.builtin.plate.solver import PlateFlow, PlateParameterError
 
 needs_compiler = pytest.mark.skipif(native.library() is None, reason="no working C compiler")
 
@@ -43,9 +47,7 @@ def test_compiled_coupling_agrees_with_numpy_to_round_off(jet):
 @needs_compiler
 def test_lapack_and_own_lu_agree():
     compiled, plain = _pair("velocity", segments=12)  # fewer segments than markers
-    plain._native = native.NativeCoupling(native.library(), plain.filament, plain._marker_map,
-                                          plain._weight, plain._ib.spacing,
-                                          lapack=True)
+    plain._native = plain._new_native_coupling(native.library(), lapack=True)
     assert plain._native.lapack and not compiled._native.lapack
     compiled.step(100)
     plain.step(100)
@@ -70,6 +72,48 @@ def test_switching_paths_mid_run_and_restoring_state_is_exact():
     compiled.step(30)
     np.testing.assert_array_equal(compiled.filament.theta, first[0])
     np.testing.assert_array_equal(compiled._src, first[1])
+
+
+@needs_compiler
+def test_the_support_built_in_c_is_numpys():
+    """The C function rebuilds the support when a marker's nearest cell changes; it must
+    be the cells, columns and pull offsets ImmersedBoundary._support computes."""
+    compiled, _ = _pair("momentum_source")
+    coupling, ib = compiled._native, compiled._ib
+    rebuilt = 0
+    for _ in range(400):
+        compiled.step(1)
+        if not coupling.support_changed:
+            continue
+        rebuilt += 1
+        base, cells, columns, pull = coupling.support()
+        reference = ImmersedBoundary(ib.spacing, tuple(ib._pdf_strides), ib._force_shape)
+        reference._support(base)
+        np.testing.assert_array_equal(cells, reference.force_offsets[:, 0])
+        np.testing.assert_array_equal(columns, reference._columns)
+        np.testing.assert_array_equal(pull, reference._pull)
+        np.testing.assert_array_equal(ib.force_offsets, reference.force_offsets)
+        assert ib.bounds == reference.bounds
+    assert rebuilt >= 3  # the plate moved across cells: the test saw rebuilds
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_a_plate_leaving_the_domain_is_one_clear_error(compiled):
+    flow = PlateFlow(cells_per_chord=8, collision="trt", structure="flexible", threads=1,
+                     domain_height=2.0)
+    flow.native_coupling = compiled
+    flow.step(2)
+    flow.filament.theta = np.full_like(flow.filament.theta, np.pi / 2)  # straight up
+    with pytest.raises(PlateParameterError, match="plate left the flow domain at t=0.025"):
+        flow.step(3)
+
+
+@pytest.mark.skipif(shutil.which(os.environ.get("CC") or "cc") is None,
+                    reason="no C compiler on PATH")
+def test_a_compiler_on_path_compiles_the_shipped_source(tmp_path):
+    """Where a compiler exists, a broken C source must fail here, not turn every compiled
+    test into a skip."""
+    assert native.compile_library(directory=tmp_path) is not None
 
 
 def test_no_compiler_means_the_numpy_path(monkeypatch, tmp_path):

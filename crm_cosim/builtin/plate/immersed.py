@@ -71,13 +71,23 @@ class ImmersedBoundary:
         iy = np.tile(stencil[:, 1, :], 3)
         nx = self._force_shape[0]
         cells, inverse = np.unique((ix + nx * iy).ravel(), return_inverse=True)
-        self._rows = np.repeat(np.arange(self.n_markers), 9)
-        self._columns = inverse.ravel()
-        self.cell_x, self.cell_y = cells % nx, cells // nx
         sx, sy, sq = self._pdf_strides
-        pull_x = self.cell_x[:, None] - _CX[None, :]
-        pull_y = self.cell_y[:, None] - _CY[None, :]
-        self._pull = pull_x * sx + pull_y * sy + np.arange(9)[None, :] * sq
+        pull_x = (cells % nx)[:, None] - _CX[None, :]
+        pull_y = (cells // nx)[:, None] - _CY[None, :]
+        self.set_support(base, cells, inverse.ravel(),
+                         pull_x * sx + pull_y * sy + np.arange(9)[None, :] * sq)
+
+    def set_support(self, base: np.ndarray, cells: np.ndarray, columns: np.ndarray,
+                    pull: np.ndarray) -> None:
+        """Take a support: the markers' nearest cells ``base`` (n_markers, 2), the distinct
+        cells of their 3 x 3 stencils (``x + nx y``, increasing), each marker's 9 columns in
+        that list (``3 a + b`` for the offsets a in x, b in y) and each cell's 9 pull
+        offsets into the populations (the compiled coupling builds the same)."""
+        nx = self._force_shape[0]
+        self._rows = np.repeat(np.arange(self.n_markers), 9)
+        self._columns = columns
+        self.cell_x, self.cell_y = cells % nx, cells // nx
+        self._pull = pull
         plane = self._force_shape[0] * self._force_shape[1]
         self.force_offsets = np.stack([cells, cells + plane], axis=1)  # (cells, 2)
         self.bounds = (int(self.cell_x.min()), int(self.cell_x.max()),

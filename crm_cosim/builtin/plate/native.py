@@ -46,12 +46,19 @@ C_SOURCE = r"""
 typedef struct {
     int64_t n, m, ncells, has_prev;
     double ds, angle, root, anchor_x, anchor_y, blow_y;
-    const double *tail, *stiffness, *map_w, *weight, *spacing;
+    const double *tail;        /* n: the tail masses S_kk (S_ij = S_kk, k = max(i, j)) */
+    const double *stiffness;   /* 2 n: K's diagonal, then its first off-diagonal */
+    const double *map_w, *weight, *spacing;
     const int64_t *map_p;
-    const int64_t *base, *col, *pull, *foff;
+    /* the support (rebuilt here when a marker's nearest cell changes): the markers'
+       nearest cells (m x 2), the distinct cells of their 3 x 3 stencils (x + nx y, in
+       increasing order; ncells of at most 9 m), each marker's 9 columns in that list,
+       each cell's 9 pull offsets into the populations and its 2 into the force field */
+    int64_t *base, *cells, *col, *pull, *foff;
+    int64_t *box, box_size; /* scratch: the support's bounding box (markers span the plate) */
+    int64_t nx, plane, stride_x, stride_y, stride_q, x_max, y_max, support_changed;
     const double *state;   /* 6 x n: theta, omega, theta_prev, omega_prev, new theta, omega */
     double *state_out;     /* rows 4 and 5 of state */
-    int64_t *base_new;     /* m x 2: the nearest cells when they differ from base */
     double *out;           /* marker force summed (x, y), the velocity jet's share (x, y) */
     void *gesv;            /* LAPACK's dgesv (scipy's), or NULL: the LU below */
     double *work;          /* scratch: work_size doubles (at least work_doubles()) */
@@ -74,18 +81,22 @@ static double roma(double r) {
     return 0.0;
 }
 
-/* y -= a x (AVX2 where the CPU has it; no contraction, so every variant rounds alike) */
+/* The vector loops are compiled twice (target clones): for AVX2 and for the baseline.
+   No contraction and no reassociation: every variant rounds alike. */
 #if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
-__attribute__((target_clones("avx2", "default")))
+#define VECTOR_CLONES __attribute__((target_clones("avx2", "default")))
+#else
+#define VECTOR_CLONES
 #endif
+
+/* y -= a x */
+VECTOR_CLONES
 static void axpy(double *restrict y, const double *restrict x, double a, int64_t len) {
     for (int64_t j = 0; j < len; j++) y[j] -= a * x[j];
 }
 
 /* sum_j x_j y_j in four interleaved partial sums (vectorisable, same order in every variant) */
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
-__attribute__((target_clones("avx2", "default")))
-#endif
+VECTOR_CLONES
 static double dot(const double *restrict x, const double *restrict y, int64_t len) {
     double s[4] = {0.0, 0.0, 0.0, 0.0};
     int64_t j = 0;
@@ -96,7 +107,9 @@ static double dot(const double *restrict x, const double *restrict y, int64_t le
 }
 
 /* LU with partial pivoting (row-major, in place, as LAPACK's getrf: first largest |a|);
-   returns 0 or the 1-based index of the first zero pivot. */
+   returns 0 or the 1-based index of the first zero pivot.  Its updates are inline in one
+   clone: at n = 65 the matrix (34 KB) lives in L2, and a call per row cost a fifth more. */
+VECTOR_CLONES
 static int64_t lu(double *a, int64_t *piv, int64_t n) {
     int64_t info = 0;
     for (int64_t k = 0; k < n; k++) {
@@ -113,38 +126,49 @@ static int64_t lu(double *a, int64_t *piv, int64_t n) {
                 double t = a[k * n + j]; a[k * n + j] = a[p * n + j]; a[p * n + j] = t;
             }
         double inv = 1.0 / a[k * n + k];
+        const double *restrict pivot_row = a + k * n + k + 1;
         for (int64_t i = k + 1; i < n; i++) {
             double l = a[i * n + k] * inv;
+            double *restrict row = a + i * n + k + 1;
             a[i * n + k] = l;
-            if (l != 0.0) axpy(a + i * n + k + 1, a + k * n + k + 1, l, n - k - 1);
+            if (l != 0.0)
+                for (int64_t j = 0; j < n - k - 1; j++) row[j] -= l * pivot_row[j];
         }
     }
     return info;
 }
 
-/* Solve with the factors of lu() for `nrhs` right-hand sides stored as the columns of the
-   row-major n x nrhs matrix b (overwritten with the solution). */
-static void lu_solve(const double *a, const int64_t *piv, int64_t n, double *b, int64_t nrhs) {
-    for (int64_t k = 0; k < n; k++)
-        if (piv[k] != k)
-            for (int64_t r = 0; r < nrhs; r++) {
-                double t = b[k * nrhs + r]; b[k * nrhs + r] = b[piv[k] * nrhs + r];
-                b[piv[k] * nrhs + r] = t;
-            }
-    for (int64_t i = 1; i < n; i++)
-        for (int64_t k = 0; k < i; k++) {
-            double l = a[i * n + k];
-            if (l != 0.0)
-                for (int64_t r = 0; r < nrhs; r++) b[i * nrhs + r] -= l * b[k * nrhs + r];
-        }
-    for (int64_t i = n - 1; i >= 0; i--) {
-        for (int64_t k = i + 1; k < n; k++) {
-            double u = a[i * n + k];
-            if (u != 0.0)
-                for (int64_t r = 0; r < nrhs; r++) b[i * nrhs + r] -= u * b[k * nrhs + r];
-        }
-        for (int64_t r = 0; r < nrhs; r++) b[i * nrhs + r] /= a[i * n + i];
+/* Row i of the mass matrix and its parts: re_j = cos(theta_i - theta_j),
+   mrow_j = S_ij re_j, crow_j = -S_ij sin(theta_i - theta_j), with S_ij = tail[max(i, j)]. */
+VECTOR_CLONES
+static void mass_row(int64_t n, int64_t i, const double *restrict cs,
+                     const double *restrict sn, const double *restrict tail,
+                     double *restrict re, double *restrict mrow, double *restrict crow) {
+    double ci = cs[i], si = sn[i], ti = tail[i];
+    for (int64_t j = 0; j <= i; j++) {
+        double r = ci * cs[j] + si * sn[j], im = si * cs[j] - ci * sn[j];
+        re[j] = r; mrow[j] = ti * r; crow[j] = ti * -im;
     }
+    for (int64_t j = i + 1; j < n; j++) {
+        double r = ci * cs[j] + si * sn[j], im = si * cs[j] - ci * sn[j];
+        re[j] = r; mrow[j] = tail[j] * r; crow[j] = tail[j] * -im;
+    }
+}
+
+/* A row of the system from R's row (in place): M_ij + h R_ij cos(theta_i - theta_j) ds^2. */
+VECTOR_CLONES
+static void system_row(int64_t n, double *restrict row, const double *restrict mrow,
+                       const double *restrict re, double h, double dd) {
+    for (int64_t j = 0; j < n; j++) row[j] = mrow[j] + h * row[j] * re[j] * dd;
+}
+
+/* Solve with the factors of lu() for one right-hand side b (overwritten). */
+static void lu_solve(const double *a, const int64_t *piv, int64_t n, double *b) {
+    for (int64_t k = 0; k < n; k++)
+        if (piv[k] != k) { double t = b[k]; b[k] = b[piv[k]]; b[piv[k]] = t; }
+    for (int64_t i = 1; i < n; i++) b[i] -= dot(a + i * n, b, i);
+    for (int64_t i = n - 1; i >= 0; i--)
+        b[i] = (b[i] - dot(a + i * n + i + 1, b + i + 1, n - i - 1)) / a[i * n + i];
 }
 
 /* Node positions (anchor + running sum of the segments) or, with omega, node velocities. */
@@ -176,18 +200,65 @@ static void to_markers(const coupling_t *c, const double *nodes, double *markers
     }
 }
 
-/* The doubles of scratch space coupled_step needs. */
+/* D2Q9 in lbmpy's order: C, N, S, W, E, NW, NE, SW, SE */
+static const int64_t CX[9] = {0, 0, 0, -1, 1, -1, 1, -1, 1};
+static const int64_t CY[9] = {0, 1, -1, 0, 0, 1, 1, -1, -1};
+
+/* Where stencil cell k (marker k / 9, offsets 3 a + b = k % 9) lies in the box. */
+static inline int64_t in_box(const coupling_t *c, int64_t k, int64_t x0, int64_t y0,
+                             int64_t wx) {
+    int64_t marker = k / 9, a = (k % 9) / 3, b = k % 3;
+    return (c->base[2 * marker] + a - 1 - x0) + wx * (c->base[2 * marker + 1] + b - 1 - y0);
+}
+
+/* The support of markers whose nearest cells are c->base (as ImmersedBoundary._support:
+   the distinct stencil cells in increasing order of x + nx y, as numpy's unique), found
+   by marking them in their bounding box (y outer, x inner: that order). */
+static int64_t support(coupling_t *c) {
+    int64_t m = c->m, nc = 0, x0 = INT64_MAX, x1 = INT64_MIN, y0 = INT64_MAX, y1 = INT64_MIN;
+    for (int64_t k = 0; k < m; k++) {
+        int64_t x = c->base[2 * k], y = c->base[2 * k + 1];
+        if (x < x0) x0 = x;
+        if (x > x1) x1 = x;
+        if (y < y0) y0 = y;
+        if (y > y1) y1 = y;
+    }
+    x0 -= 1; y0 -= 1; x1 += 1; y1 += 1;
+    int64_t wx = x1 - x0 + 1, wy = y1 - y0 + 1, *mark = c->box;
+    if (wx * wy > c->box_size) return -2;
+    for (int64_t i = 0; i < wx * wy; i++) mark[i] = -1;
+    for (int64_t k = 0; k < 9 * m; k++) mark[in_box(c, k, x0, y0, wx)] = 0;
+    for (int64_t y = 0; y < wy; y++)
+        for (int64_t x = 0; x < wx; x++) {
+            int64_t *here = mark + x + wx * y;
+            if (*here < 0) continue;
+            int64_t cx = x0 + x, cy = y0 + y, cell = cx + c->nx * cy;
+            *here = nc;
+            c->cells[nc] = cell;
+            for (int j = 0; j < 9; j++)
+                c->pull[9 * nc + j] = (cx - CX[j]) * c->stride_x + (cy - CY[j]) * c->stride_y
+                                      + j * c->stride_q;
+            c->foff[2 * nc] = cell;
+            c->foff[2 * nc + 1] = cell + c->plane;
+            nc++;
+        }
+    for (int64_t k = 0; k < 9 * m; k++) c->col[k] = mark[in_box(c, k, x0, y0, wx)];
+    c->ncells = nc;
+    return 0;
+}
+
+/* The doubles of scratch space coupled_step needs (for the largest support, 9 m cells). */
 int64_t work_doubles(const coupling_t *c) {
-    int64_t n = c->n, m = c->m, nc = c->ncells, n1 = n + 1;
+    int64_t n = c->n, m = c->m, nc = 9 * c->m, n1 = n + 1;
     return 2 * n1 + 2 * m + 6 * m + 9 * m + 2 * m * m + 5 * nc + m + 2 * m + 2 * m + 2 * n1
            + n1 * n1 + n1 * (n > m ? n : m) + n * n * 2 + 8 * n + 2 * m + 2 * m + n * n;
 }
 
-/* One coupled step.  Returns 0; -1 when the markers' nearest cells are no longer `base`
-   (then base_new holds them and nothing else was done); -2 out of memory; k > 0 when the
-   filament's system is singular (k is LAPACK's info). */
+/* One coupled step.  Returns 0 (support_changed says whether the support was rebuilt);
+   -2 out of memory; -3 when a support cell would leave [2, x_max] x [2, y_max] (then
+   nothing was done); k > 0 when the filament's system is singular (k is LAPACK's info). */
 int64_t coupled_step(coupling_t *c, const double *pdfs, double *force) {
-    const int64_t n = c->n, m = c->m, nc = c->ncells, n1 = n + 1;
+    const int64_t n = c->n, m = c->m, n1 = n + 1;
     const double *theta = c->state, *omega = c->state + n;
     const double *theta_prev = c->state + 2 * n, *omega_prev = c->state + 3 * n;
     if (c->work_size < work_doubles(c)) return -2;
@@ -195,24 +266,34 @@ int64_t coupled_step(coupling_t *c, const double *pdfs, double *force) {
     int64_t *piv = c->pivots;
     double *nodes = work, *pos = nodes + 2 * n1, *phi = pos + 2 * m, *w = phi + 6 * m;
     double *amat = w + 9 * m, *inv = amat + m * m, *rho = inv + m * m;
-    double *vel = rho + nc, *present = vel + 2 * nc, *mrho = present + 2 * nc;
+    double *vel = rho + 9 * m, *present = vel + 18 * m, *mrho = present + 18 * m;
     double *pred = mrho + m, *fc = pred + 2 * m, *fnodes = fc + 2 * m;
     double *g = fnodes + 2 * n1, *h_sum = g + n1 * n1, *mass = h_sum + n1 * (n > m ? n : m);
     double *sys = mass + n * n;
     double *sn = sys + n * n, *cs = sn + n, *ta = cs + n, *tb = ta + n, *ws = tb + n;
     double *rhs = ws + n, *tnew = rhs + n, *wnew = tnew + n, *targ = wnew + n;
     double *corr = targ + 2 * m, *sys_t = corr + 2 * m;
-    double *spread = vel; /* reused: the cell velocities are not needed after predict */
     int64_t changed = 0, info;
 
     /* --- locate: markers, their nearest cells, the delta weights, D D^T ds and its inverse */
     chain(c, theta, NULL, nodes);
     to_markers(c, nodes, pos);
     for (int64_t k = 0; k < 2 * m; k++) {
-        c->base_new[k] = (int64_t)rint(pos[k]);
-        if (c->base_new[k] != c->base[k]) changed = 1;
+        int64_t nearest = (int64_t)rint(pos[k]);
+        if (nearest != c->base[k]) { c->base[k] = nearest; changed = 1; }
     }
-    if (changed) { return -1; }
+    if (changed) {
+        for (int64_t k = 0; k < m; k++)
+            if (c->base[2 * k] - 1 < 2 || c->base[2 * k + 1] - 1 < 2
+                    || c->base[2 * k] + 1 > c->x_max || c->base[2 * k + 1] + 1 > c->y_max) {
+                c->base[0] = INT64_MIN;  /* no support: the next call rebuilds it */
+                return -3;
+            }
+        if (support(c)) { c->base[0] = INT64_MIN; return -2; }
+    }
+    c->support_changed = changed;
+    const int64_t nc = c->ncells;
+    double *spread = vel; /* reused: the cell velocities are not needed after predict */
     for (int64_t k = 0; k < m; k++)
         for (int64_t ax = 0; ax < 2; ax++)
             for (int64_t j = 0; j < 3; j++)
@@ -268,8 +349,8 @@ int64_t coupled_step(coupling_t *c, const double *pdfs, double *force) {
             const double *rk = inv + k * m;
             for (int64_t r = 0; r <= k; r++) ri[r] -= l * rk[r];
         }
-        double d = amat[i * m + i];
-        for (int64_t r = 0; r <= i; r++) ri[r] /= d;
+        double d = 1.0 / amat[i * m + i];
+        for (int64_t r = 0; r <= i; r++) ri[r] *= d;
     }
     for (int64_t i = m - 1; i >= 0; i--) {  /* inv = L^-T L^-1 = B^-1, then diag(1/ds) */
         double *ri = inv + i * m;
@@ -279,11 +360,13 @@ int64_t coupled_step(coupling_t *c, const double *pdfs, double *force) {
             const double *rk = inv + k * m;
             for (int64_t r = 0; r < m; r++) ri[r] -= u * rk[r];
         }
-        double d = amat[i * m + i];
-        for (int64_t r = 0; r < m; r++) ri[r] /= d;
+        double d = 1.0 / amat[i * m + i];
+        for (int64_t r = 0; r < m; r++) ri[r] *= d;
     }
-    for (int64_t i = 0; i < m; i++)
-        for (int64_t r = 0; r < m; r++) inv[i * m + r] /= c->spacing[i];
+    for (int64_t i = 0; i < m; i++) {
+        double d = 1.0 / c->spacing[i];
+        for (int64_t r = 0; r < m; r++) inv[i * m + r] *= d;
+    }
 
     /* --- predict: the flow at the support cells and at the markers */
     for (int64_t q = 0; q < nc; q++) {
@@ -370,9 +453,10 @@ int64_t coupled_step(coupling_t *c, const double *pdfs, double *force) {
         a = theta; b = omega; h = 1.0;
     }
     for (int64_t i = 0; i < n; i++) { cs[i] = cos(ta[i]); sn[i] = sin(ta[i]); }
-    for (int64_t j = n - 1; j >= 0; j--)  /* R[i][j] = sum_{l > j} V[i][l], in sys */
-        for (int64_t i = 0; i < n; i++)
-            sys[i * n + j] = h_sum[i * n1 + j + 1] + (j + 1 < n ? sys[i * n + j + 1] : 0.0);
+    /* R[i][j] = sum_{l > j} V[i][l], in sys (the rows' running sums side by side) */
+    for (int64_t i = 0; i < n; i++) sys[i * n + n - 1] = h_sum[i * n1 + n];
+    for (int64_t j = n - 2; j >= 0; j--)
+        for (int64_t i = 0; i < n; i++) sys[i * n + j] = h_sum[i * n1 + j + 1] + sys[i * n + j + 1];
     {
         double bx = 0.0, by = 0.0;
         for (int64_t i = n - 1; i >= 0; i--) {  /* generalized forces Q */
@@ -384,28 +468,26 @@ int64_t coupled_step(coupling_t *c, const double *pdfs, double *force) {
         /* M = S cos(theta_i - theta_j), the centripetal S sin(theta_j - theta_i); the
            system M + h^2 K + h R cos ds^2 (row-major in sys, or column-major for LAPACK) */
         double dd = c->ds * c->ds, hh = h * h;
-        double *out_sys = c->gesv ? sys_t : sys;
-        int64_t si = c->gesv ? 1 : n, sj = c->gesv ? n : 1;
         double *re = mass, *mrow = mass + n, *crow = mass + 2 * n, *w2 = mass + 3 * n;
+        const double *kd = c->stiffness, *ko = c->stiffness + n;  /* K's diagonals */
         for (int64_t j = 0; j < n; j++) w2[j] = ws[j] * ws[j];
         for (int64_t i = 0; i < n; i++) {
-            const double *tail = c->tail + i * n, *stiff = c->stiffness + i * n;
             const double *red = sys + i * n;
-            double ci = cs[i], si_ = sn[i];
-            for (int64_t j = 0; j < n; j++) {
-                double r = ci * cs[j] + si_ * sn[j];
-                double im = si_ * cs[j] - ci * sn[j];
-                re[j] = r;
-                mrow[j] = tail[j] * r;
-                crow[j] = tail[j] * -im;
-            }
-            double cen = dot(crow, w2, n), el = dot(stiff, a, n), mb = dot(mrow, b, n);
+            mass_row(n, i, cs, sn, c->tail, re, mrow, crow);
+            double cen = dot(crow, w2, n), mb = dot(mrow, b, n);
+            double el = kd[i] * a[i] + (i > 0 ? ko[i - 1] * a[i - 1] : 0.0)
+                        + (i + 1 < n ? ko[i] * a[i + 1] : 0.0);
+            /* K's band first: the row overwrites R's row i (red) */
+            int64_t j0 = i > 0 ? i - 1 : 0, j1 = i + 1 < n ? i + 1 : n - 1;
+            double band[3];
+            for (int64_t j = j0; j <= j1; j++)
+                band[j - i + 1] = (mrow[j] + hh * (j == i ? kd[i] : ko[j < i ? j : i]))
+                                  + h * red[j] * re[j] * dd;
+            double *row = sys + i * n;
+            system_row(n, row, mrow, re, h, dd);
+            for (int64_t j = j0; j <= j1; j++) row[j] = band[j - i + 1];
             if (c->gesv)
-                for (int64_t j = 0; j < n; j++)
-                    sys_t[j * n + i] = (mrow[j] + hh * stiff[j]) + h * red[j] * re[j] * dd;
-            else
-                for (int64_t j = 0; j < n; j++)
-                    sys[i * n + j] = (mrow[j] + hh * stiff[j]) + h * red[j] * re[j] * dd;
+                for (int64_t j = 0; j < n; j++) sys_t[j * n + i] = row[j];
             double elastic = -el + (i == 0 ? c->root * c->angle : 0.0);
             double load = rhs[i] + cen;
             rhs[i] = mb + h * (load + elastic);
@@ -417,7 +499,7 @@ int64_t coupled_step(coupling_t *c, const double *pdfs, double *force) {
         info = status;
     } else {
         info = lu(sys, piv, n);
-        if (!info) lu_solve(sys, piv, n, rhs, 1);
+        if (!info) lu_solve(sys, piv, n, rhs);
     }
     if (info) { return info; }
     for (int64_t i = 0; i < n; i++) {
@@ -469,9 +551,13 @@ class Coupling(ctypes.Structure):
         + [(name, ctypes.c_double) for name in ("ds", "angle", "root", "anchor_x",
                                                  "anchor_y", "blow_y")] \
         + [(name, ctypes.c_void_p) for name in (
-            "tail", "stiffness", "map_w", "weight", "spacing", "map_p", "base", "col",
-            "pull", "foff", "state", "state_out", "base_new", "out", "gesv", "work",
-            "pivots")] + [("work_size", ctypes.c_int64)]
+            "tail", "stiffness", "map_w", "weight", "spacing", "map_p", "base", "cells",
+            "col", "pull", "foff", "box")] + [("box_size", ctypes.c_int64)] \
+        + [(name, ctypes.c_int64) for name in ("nx", "plane", "stride_x", "stride_y",
+                                               "stride_q", "x_max", "y_max",
+                                               "support_changed")] \
+        + [(name, ctypes.c_void_p) for name in ("state", "state_out", "out", "gesv", "work",
+                                                "pivots")] + [("work_size", ctypes.c_int64)]
 
 
 def cache_dir() -> Path:
@@ -551,10 +637,16 @@ class NativeCoupling:
 
     ``mapping`` is the markers × nodes linear interpolation (two neighbouring nodes per
     marker), ``weight`` the nodal gravity forces; the filament is the structure module's.
+    ``pdf_strides`` (x, y, population, in elements) and ``force_shape`` (the Fortran-ordered
+    body-force field's) locate the support cells, which must stay in
+    ``[2, x_max] x [2, y_max]``.  The C function rebuilds the support itself when a marker's
+    nearest cell changes (:meth:`support` reads it).
     """
 
     def __init__(self, lib: ctypes.CDLL, filament: object, mapping: np.ndarray,
-                 weight: np.ndarray, spacing: np.ndarray, lapack: bool = False) -> None:
+                 weight: np.ndarray, spacing: np.ndarray, pdf_strides: tuple[int, int, int],
+                 force_shape: tuple[int, int, int], x_max: int, y_max: int,
+                 lapack: bool = False) -> None:
         n, m = filament.n_segments, mapping.shape[0]
         p = np.array([int(np.flatnonzero(row).min()) for row in mapping], dtype=np.int64)
         p = np.minimum(p, n - 1)
@@ -564,25 +656,40 @@ class NativeCoupling:
         others[np.arange(m), p + 1] = 0.0
         if np.any(others):
             raise ValueError("native coupling: a marker must depend on two neighbouring nodes")
+        # the C code takes the tail-mass matrix as its diagonal (S_ij = S_kk, k = max(i, j))
+        # and the stiffness matrix as its two diagonals (it is symmetric tridiagonal)
+        tail, stiffness = filament._tail_mass, filament.stiffness_matrix
+        index = np.arange(n)
+        if not (np.array_equal(tail, np.diag(tail)[np.maximum.outer(index, index)])
+                and np.array_equal(stiffness, stiffness.T)
+                and not np.any(np.triu(stiffness, 2))):
+            raise ValueError("native coupling: the filament's matrices lack their structure")
         self._function = lib.coupled_step
         self._work_doubles = lib.work_doubles
         self._arrays = {  # kept alive: the context points into them
-            "tail": np.ascontiguousarray(filament._tail_mass, dtype=np.float64),
-            "stiffness": np.ascontiguousarray(filament.stiffness_matrix, dtype=np.float64),
+            "tail": np.ascontiguousarray(np.diag(tail)), "stiffness": np.concatenate(
+                [np.diag(stiffness), np.diag(stiffness, 1), [0.0]]),
             "map_w": np.ascontiguousarray(w), "map_p": p,
             "weight": np.ascontiguousarray(weight, dtype=np.float64),
             "spacing": np.ascontiguousarray(spacing, dtype=np.float64),
             "base": np.full((m, 2), np.iinfo(np.int64).min, dtype=np.int64),
-            "state": np.zeros((6, n)), "base_new": np.zeros((m, 2), dtype=np.int64),
-            "out": np.zeros(4), "pivots": np.zeros(max(n, m), dtype=np.int64),
-            "work": np.zeros(0),
+            "cells": np.zeros(9 * m, dtype=np.int64), "col": np.zeros(9 * m, dtype=np.int64),
+            "pull": np.zeros((9 * m, 9), dtype=np.int64),
+            "foff": np.zeros((9 * m, 2), dtype=np.int64),
+            # the markers are about a cell apart along the plate: their stencils' bounding
+            # box is at most (m + 2) cells wide and high
+            "box": np.zeros((m + 3) ** 2, dtype=np.int64),
+            "state": np.zeros((6, n)), "out": np.zeros(4),
+            "pivots": np.zeros(max(n, m), dtype=np.int64), "work": np.zeros(0),
         }
         self.state = self._arrays["state"]
-        self.base_new = self._arrays["base_new"]
         self.out = self._arrays["out"]
+        sx, sy, sq = (int(x) for x in pdf_strides)
         ctx = Coupling(n=n, m=m, ncells=0, has_prev=0, ds=filament.ds, angle=filament.angle,
                        root=filament._root_stiffness, anchor_x=float(filament.anchor[0]),
-                       anchor_y=float(filament.anchor[1]), blow_y=0.0)
+                       anchor_y=float(filament.anchor[1]), blow_y=0.0, nx=force_shape[0],
+                       plane=force_shape[0] * force_shape[1], stride_x=sx, stride_y=sy,
+                       stride_q=sq, x_max=x_max, y_max=y_max, box_size=(m + 3) ** 2)
         for name, array in self._arrays.items():
             setattr(ctx, name, _pointer(array))
         ctx.state_out = _pointer(self.state[4])
@@ -594,27 +701,25 @@ class NativeCoupling:
         self._reserve()
         self.filament = filament
 
-    def set_support(self, base: np.ndarray, columns: np.ndarray, pull: np.ndarray,
-                    force_offsets: np.ndarray) -> None:
-        """The markers' nearest cells (m, 2), their 9 support cells' columns (m, 9) in the
-        support-cell list, each support cell's 9 pull offsets and 2 force offsets."""
-        arrays = self._arrays
-        arrays["base"] = np.ascontiguousarray(base, dtype=np.int64)
-        arrays["col"] = np.ascontiguousarray(columns, dtype=np.int64).reshape(-1, 9)
-        arrays["pull"] = np.ascontiguousarray(pull, dtype=np.int64)
-        arrays["foff"] = np.ascontiguousarray(force_offsets, dtype=np.int64)
-        for name in ("base", "col", "pull", "foff"):
-            setattr(self.ctx, name, _pointer(arrays[name]))
-        self.ctx.ncells = len(arrays["pull"])
-        self._reserve()
+    @property
+    def support_changed(self) -> bool:
+        """Whether the last :meth:`step` rebuilt the support."""
+        return bool(self.ctx.support_changed)
+
+    def support(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Copies of the support: the markers' nearest cells (m, 2), the support cells
+        (x + nx y, increasing), each marker's 9 columns in that list (9 m,), each cell's 9
+        pull offsets (cells, 9) — :meth:`ImmersedBoundary.set_support`'s arguments."""
+        arrays, count = self._arrays, self.ctx.ncells
+        return (arrays["base"].copy(), arrays["cells"][:count].copy(), arrays["col"].copy(),
+                arrays["pull"][:count].copy())
 
     def _reserve(self) -> None:
-        """Enough scratch space for the current support."""
+        """Scratch space for the largest support."""
         size = self._work_doubles(self._ref)
-        if size > len(self._arrays["work"]):
-            self._arrays["work"] = np.zeros(size)
-            self.ctx.work = _pointer(self._arrays["work"])
-            self.ctx.work_size = size
+        self._arrays["work"] = np.zeros(size)
+        self.ctx.work = _pointer(self._arrays["work"])
+        self.ctx.work_size = size
 
     def step(self, pdfs_address: int, force_address: int, blow_y: float) -> int:
         """One coupled step from the filament's state; returns the C function's code (the

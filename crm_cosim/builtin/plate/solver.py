@@ -553,8 +553,9 @@ class PlateFlow:
         self._kernel = compiled_kernel(cfg.collision, cfg.precision, int(cfg.threads),
                                        streaming)
         # the same collision with the forcing scheme, run on the few cells with a force
-        self._forced_kernel = compiled_kernel(cfg.collision, cfg.precision, 1, False, True) \
-            if cfg.immersed else None
+        # (on the run's threads too: its cost is memory latency on a strided box)
+        self._forced_kernel = compiled_kernel(cfg.collision, cfg.precision, int(cfg.threads),
+                                              False, True) if cfg.immersed else None
         self._setup_immersed_boundary()
         #: Whether the kernel writes with non-temporal stores (large lattices only).
         self.streaming_stores = bool(getattr(self._kernel, "streaming_stores", False))
@@ -802,6 +803,9 @@ class PlateFlow:
         strides = tuple(int(x) // self._src.itemsize for x in self._src.strides)
         self._ib = ImmersedBoundary(np.concatenate(spacing), strides, self._force.shape)
         self._force_flat = self._force.ravel(order="F")  # a view: the field is F-contiguous
+        # the momentum-source jet's cells in the flat field (its y component)
+        self._jet_offsets = np.ravel_multi_index(
+            (self._jet_x, self._jet_y, np.ones_like(self._jet_x)), self._force.shape, order="F")
         self._pdfs_flat = {id(a): flat_view(a) for a in (self._src, self._dst)}
         self.native_coupling = True
 
@@ -822,16 +826,16 @@ class PlateFlow:
         lib = native.library()
         if lib is None:
             return
-        self._native = native.NativeCoupling(lib, self.filament, self._marker_map,
-                                             self._weight, self._ib.spacing)
+        self._native = self._new_native_coupling(lib)
         self._addresses = {id(a): a.ctypes.data for a in (self._src, self._dst)}
         self._force_address = self._force.ctypes.data
-        if self._ib._base is not None:
-            self._set_native_support()
 
-    def _set_native_support(self) -> None:
+    def _new_native_coupling(self, lib: Any, lapack: bool = False) -> native.NativeCoupling:
         ib = self._ib
-        self._native.set_support(ib._base, ib._columns, ib._pull, ib.force_offsets)
+        # the support cells stay where _update_box keeps the box: [2, nx - 1] x [2, ny - 1]
+        return native.NativeCoupling(lib, self.filament, self._marker_map, self._weight,
+                                     ib.spacing, tuple(ib._pdf_strides), ib._force_shape,
+                                     self.nx - 1, self.ny - 1, lapack=lapack)
 
     def _locate_markers(self) -> None:
         """Place the markers where the filament is now, and the box of cells the body force
@@ -849,12 +853,14 @@ class PlateFlow:
             x0, x1 = min(x0, int(self._jet_x.min())), max(x1, int(self._jet_x.max()))
             y0, y1 = min(y0, int(self._jet_y.min())), max(y1, int(self._jet_y.max()))
         if x0 < 2 or y0 < 2 or x1 > self.nx - 1 or y1 > self.ny - 1:
-            raise PlateParameterError(
-                f"plate left the flow domain at t={self.time:.3f} c/U; enlarge the domain or "
-                "stiffen the plate")
+            raise self._left_domain()
         # kernel views: the box plus one ghost layer on each side
         self._box = (slice(x0 - 1, x1 + 2), slice(y0 - 1, y1 + 2))
         self._box_bounds = ib.bounds
+
+    def _left_domain(self) -> PlateParameterError:
+        return PlateParameterError(f"plate left the flow domain at t={self.time:.3f} c/U; "
+                                   "enlarge the domain or stiffen the plate")
 
     def _immersed_forcing(self, src: np.ndarray, jet_force: float
                           ) -> tuple[np.ndarray, np.ndarray]:
@@ -868,11 +874,11 @@ class PlateFlow:
         An explicit (staggered) coupling diverges within a convective time for a soft
         filament (Huang et al.'s, K_B = 0.0015) even at ten times its mass.
         """
-        force, ib = self._force, self._ib
+        ib = self._ib
         if self._ib_cells is not None:
             self._force_flat[self._ib_cells] = 0.0
         if self.config.jet == "momentum_source":
-            force[self._jet_x, self._jet_y, 1] = self._jet_weight * jet_force
+            self._force_flat[self._jet_offsets] = self._jet_weight * jet_force
         if self._native is not None:
             return self._native_forcing(src)
         self._locate_markers()
@@ -902,16 +908,12 @@ class PlateFlow:
         coupling, ib = self._native, self._ib
         blow = self.jet_ratio * self.config.lattice_velocity \
             if self.config.jet == "velocity" else 0.0
-        address = self._addresses[id(src)]
-        code = coupling.step(address, self._force_address, blow)
-        if code == -1:  # the markers moved to other nearest cells: a new support
-            ib._support(coupling.base_new.copy())
-            self._set_native_support()
-            self._update_box()
-            code = coupling.step(address, self._force_address, blow)
+        code = coupling.step(self._addresses[id(src)], self._force_address, blow)
         if code != 0:
             if code == -2:
                 raise RuntimeError("plate coupling: too little scratch space")
+            if code == -3:
+                raise self._left_domain()
             raise PlateParameterError(
                 f"plate structure failed at t={self.time:.3f} c/U (the coupled system is "
                 f"singular, code {code}); lower the jet velocity ratio or stiffen the plate")
@@ -919,6 +921,9 @@ class PlateFlow:
         filament._previous = (filament.theta, filament.omega)
         filament.theta = state[4].copy()
         filament.omega = state[5].copy()
+        if coupling.support_changed:  # the markers moved to other nearest cells
+            ib.set_support(*coupling.support())
+            self._update_box()
         self._ib_cells = ib.force_offsets
         out = coupling.out
         return out[:2].copy(), out[2:].copy()
