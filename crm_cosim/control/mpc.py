@@ -261,6 +261,16 @@ class _SolverOutcome:
     lam_g: np.ndarray | None = None   # multiple shooting: the dynamics' multipliers
 
 
+#: sqpmethod's dual tolerance (its ``tol_du``), also the check of a tiny-step stop.
+TOL_DU = 1e-6
+#: The status of an SQP solve that stopped because its step became too small ...
+TINY_STEP = "Search_Direction_Becomes_Too_Small"
+#: ... and the status when its point passed the first-order check (a success).
+TINY_STEP_OPTIMAL = TINY_STEP + "; first-order optimal"
+#: How close to a bound (relative, at least absolute) a move counts as on it.
+BOUND_TOLERANCE = 1e-9
+
+
 def _one_line(exc: BaseException) -> str:
     text = " ".join(str(exc).split())
     return (text or type(exc).__name__)[:120]
@@ -537,6 +547,8 @@ class ClusterMPC:
         else:
             nlp = {"x": w, "p": p, "f": cost}
             self._u_index = np.arange(n_c * n_u).reshape(n_c, n_u)
+            # the cost's gradient, to check a solve that stopped on a tiny step (below)
+            self._cost_gradient = ca.Function("cost_gradient", [w, p], [ca.gradient(cost, w)])
         n_g = nlp["g"].shape[0] if "g" in nlp else 0
         self._deadline = _Deadline(nlp["x"].shape[0], p.shape[0], n_g) \
             if self.solver == "sqp" and self.max_time is not None else None
@@ -616,7 +628,7 @@ class ClusterMPC:
                 "print_header": False,
                 "print_iteration": False,
                 "print_status": False,
-                "tol_du": 1e-6,
+                "tol_du": TOL_DU,
                 "tol_pr": 1e-8,
             }
             if self.formulation == "single_shooting":
@@ -848,6 +860,8 @@ class ClusterMPC:
             return _SolverOutcome("solver statistics lack 'success'", False, iterations)
         status = str(stats.get("return_status", "unknown"))
         if not bool(stats["success"]):
+            if status == TINY_STEP and self.formulation == "single_shooting":
+                return self._checked_tiny_step(solution, args, iterations)
             return _SolverOutcome(status, False, iterations)
         try:
             x = np.asarray(solution["x"], dtype=float).ravel()
@@ -870,6 +884,41 @@ class ClusterMPC:
         if lam_g is not None and not np.all(np.isfinite(lam_g)):
             lam_g = None
         return _SolverOutcome(status, True, iterations, moves, lam_x, states, lam_g)
+
+    def _checked_tiny_step(self, solution: Any, args: dict[str, Any],
+                           iterations: int) -> _SolverOutcome:
+        """A single-shooting SQP solve that stopped on a tiny step: a success if its point
+        satisfies the first-order conditions of the box-constrained NLP.
+
+        sqpmethod tests convergence with the multipliers it was given before it solves
+        the QP; from a warm start that is already optimal (typically every move at a
+        bound) with the previous solve's multipliers, that test fails, the QP's step is
+        zero and it stops with ``Search_Direction_Becomes_Too_Small``.  The projected
+        gradient needs no multipliers: each move's gradient must vanish, or point out of
+        the bound the move sits on, within the solver's own ``tol_du``.  The multipliers
+        kept for the next warm start are then the exact ones (minus the gradient on the
+        active bounds).
+        """
+        failed = _SolverOutcome(TINY_STEP, False, iterations)
+        try:
+            x = np.asarray(solution["x"], dtype=float).ravel()
+            gradient = np.asarray(self._cost_gradient(x, args["p"]), dtype=float).ravel()
+        except Exception:  # noqa: BLE001 - no usable point: the failure stands
+            return failed
+        lower, upper = np.asarray(args["lbx"], float), np.asarray(args["ubx"], float)
+        if x.size != self._u_index.size or not np.all(np.isfinite(gradient)) \
+                or not np.all(np.isfinite(x)):
+            return failed
+        at_lower = x <= lower + BOUND_TOLERANCE * np.maximum(1.0, np.abs(lower))
+        at_upper = x >= upper - BOUND_TOLERANCE * np.maximum(1.0, np.abs(upper))
+        inside = (x >= lower - BOUND_TOLERANCE) & (x <= upper + BOUND_TOLERANCE)
+        projected = np.where(at_lower, np.minimum(gradient, 0.0),
+                             np.where(at_upper, np.maximum(gradient, 0.0), gradient))
+        if not (np.all(inside) and np.max(np.abs(projected), initial=0.0) <= TOL_DU):
+            return failed
+        lam_x = np.where(at_lower | at_upper, -gradient, 0.0)
+        return _SolverOutcome(TINY_STEP_OPTIMAL, True, iterations,
+                              x[self._u_index], lam_x)
 
     def _fallback(self, z0: np.ndarray, T: np.ndarray, u_prev: np.ndarray, status: str,
                   iterations: int, elapsed: float) -> MPCResult:

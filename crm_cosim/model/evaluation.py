@@ -7,9 +7,13 @@ from typing import Any
 
 import numpy as np
 
+#: At most this many starts for the horizon-ahead error (evenly spaced over the window).
+MAX_HORIZON_STARTS = 100
+
 
 def prediction_metrics(model: Any, t: np.ndarray, X: np.ndarray, U: np.ndarray,
-                       tolerance: float = 0.2) -> dict[str, float]:
+                       tolerance: float = 0.2, horizon: float | None = None
+                       ) -> dict[str, Any]:
     """Open-loop prediction of ``model`` from ``X[0]`` under ``U`` against ``X``.
 
     ``nrmse``: RMS error over the RMS deviation of the data from its mean (1 = no better
@@ -17,6 +21,13 @@ def prediction_metrics(model: Any, t: np.ndarray, X: np.ndarray, U: np.ndarray,
     features' units (the paper's test-phase MSE, Appendix D7).  ``valid_time``: time until
     the error first exceeds ``tolerance`` times that scale (the whole window if it never
     does).
+
+    With a ``horizon`` (a controller's prediction horizon, in the time unit of ``t``)
+    shorter than the window, also ``horizon_nrmse``: each feature's error ``horizon``
+    ahead of every start in the window (at most :data:`MAX_HORIZON_STARTS`, evenly spaced;
+    the measured state and the applied inputs from there), over that feature's standard
+    deviation in the window — what an MPC relies on, and less at the mercy of the one
+    start ``valid_time`` measures from (1 = no better than the window's mean).
     """
     if len(t) < 2:
         return {"nrmse": math.nan, "mse": math.nan, "valid_time": 0.0, "duration": 0.0}
@@ -29,4 +40,30 @@ def prediction_metrics(model: Any, t: np.ndarray, X: np.ndarray, U: np.ndarray,
     mse = float(np.mean(np.minimum(error, 1e12) ** 2) / X.shape[1])
     bad = np.flatnonzero(error > tolerance * scale)
     valid = float((t[bad[0]] if bad.size else t[-1]) - t[0])
-    return {"nrmse": nrmse, "mse": mse, "valid_time": valid, "duration": float(t[-1] - t[0])}
+    metrics: dict[str, Any] = {"nrmse": nrmse, "mse": mse, "valid_time": valid,
+                               "duration": float(t[-1] - t[0])}
+    if horizon is not None:
+        ahead = horizon_nrmse(model, t, X, U, horizon)
+        if ahead is not None:
+            metrics.update(horizon=float(horizon), horizon_nrmse=ahead.tolist())
+    return metrics
+
+
+def horizon_nrmse(model: Any, t: np.ndarray, X: np.ndarray, U: np.ndarray,
+                  horizon: float) -> np.ndarray | None:
+    """Each feature's NRMSE ``horizon`` ahead over the starts of the window (see
+    :func:`prediction_metrics`), or ``None`` if the window is not longer than it."""
+    steps = int(round(horizon / float(t[1] - t[0])))
+    if steps < 1 or steps >= len(t):
+        return None
+    count = len(t) - steps
+    starts = np.unique(np.linspace(0, count - 1, min(count, MAX_HORIZON_STARTS)).astype(int))
+    predicted = np.array([np.asarray(model.predict(X[s], U[s:s + steps + 1],
+                                                   t[s:s + steps + 1]), dtype=float)[-1]
+                          for s in starts])
+    truth = X[starts + steps]
+    error = np.where(np.isfinite(predicted), predicted - truth, 1e12)
+    spread = X.std(axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(spread > 0, np.sqrt(np.mean(np.minimum(np.abs(error), 1e12) ** 2,
+                                                     axis=0)) / spread, np.nan)

@@ -113,9 +113,11 @@ def crm_states(model: Any, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nd
     return model.state(X)
 
 
-def evaluate_model(spec: ModelSpec, model: Any, data: RunData, columns: ModelColumns
-                   ) -> dict[str, Any]:
-    """Prediction error and valid prediction time on each test phase that has run."""
+def evaluate_model(spec: ModelSpec, model: Any, data: RunData, columns: ModelColumns,
+                   horizon: float | None = None) -> dict[str, Any]:
+    """Prediction error and valid prediction time on each test phase that has run, and
+    with a ``horizon`` (the longest of the controllers' using the model) each feature's
+    error that far ahead (:func:`~crm_cosim.model.evaluation.prediction_metrics`)."""
     result = {}
     for phase, start, end in data.phases:
         if phase not in spec.test or end is None:
@@ -124,7 +126,10 @@ def evaluate_model(spec: ModelSpec, model: Any, data: RunData, columns: ModelCol
         if len(t) < 2:
             continue
         try:
-            result[phase] = prediction_metrics(model, t, X, U, spec.valid_time_tolerance)
+            result[phase] = prediction_metrics(model, t, X, U, spec.valid_time_tolerance,
+                                               horizon)
+            if "horizon_nrmse" in result[phase]:
+                result[phase]["features"] = list(spec.features)
         except (ModelError, ValueError, FloatingPointError) as error:
             result[phase] = {"nrmse": math.nan, "mse": math.nan, "valid_time": 0.0,
                              "duration": float(t[-1] - t[0]), "error": str(error)}

@@ -97,7 +97,8 @@ def load_replay(path: str | Path) -> Replay:
                 replay.analysis[name] = cluster_analysis(
                     model, np.asarray(model.assign(X), dtype=int), float(t[1] - t[0]),
                     scenario.seeds.random_state)
-        replay.tests[name] = evaluate_model(spec, model, data, columns)
+        replay.tests[name] = evaluate_model(spec, model, data, columns,
+                                            scenario.prediction_horizon(name))
     return replay
 
 

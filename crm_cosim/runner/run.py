@@ -228,7 +228,8 @@ def _run_scenario(scenario: Scenario, log_path: str | Path | None, record: bool,
                     if phase.name in spec.test:
                         run.activity = f"while testing model {name!r} on phase {phase.name!r}"
                         run.tests.setdefault(name, {}).update(evaluate_model(
-                            spec, run.models[name], run.store.data(), run.columns[name]))
+                            spec, run.models[name], run.store.data(), run.columns[name],
+                            scenario.prediction_horizon(name)))
     except RunInterrupted as stop:
         error, status = stop, "interrupted"
     except CrmCosimError as failure:

@@ -326,6 +326,13 @@ def format_summary(summary: dict[str, Any], include_wall_time: bool = True) -> s
             rows.append((label, f"{phase}: valid prediction time",
                          f"{_fmt(figures.get('valid_time'), unit)} of "
                          f"{_fmt(figures.get('duration'), unit)}"))
+            if figures.get("horizon_nrmse") is not None:
+                names = figures.get("features") or [
+                    f"x{i}" for i in range(len(figures["horizon_nrmse"]))]
+                rows.append((label, f"{phase}: NRMSE {_fmt(figures.get('horizon'), unit)} "
+                             "ahead (controller horizon)", ", ".join(
+                                 f"{feature} {_fmt(value, digits=3)}" for feature, value
+                                 in zip(names, figures["horizon_nrmse"], strict=False))))
     for name, control in summary.get("controllers", {}).items():
         label = f"control {name}"
         if control.get("cut_at") is not None:

@@ -622,6 +622,13 @@ class Scenario(_Spec):
             named = {"controller": self.controller, **named}
         return named
 
+    def prediction_horizon(self, model: str) -> float | None:
+        """The longest prediction horizon (n_p × period) of the controllers that use
+        ``model``, or ``None`` if none does."""
+        horizons = [c.n_p * c.period for c in self.all_controllers.values()
+                    if c.model == model]
+        return max(horizons) if horizons else None
+
     @property
     def duration(self) -> float:
         """Total simulated time of all phases."""

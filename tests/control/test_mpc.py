@@ -416,3 +416,42 @@ def test_jit_falls_back_to_the_virtual_machine_when_compilation_fails(
 def test_latent_state_size_checked(dyn):
     with pytest.raises(ControllerError, match="latent state has 2 entries, the model has 3"):
         ClusterMPC(dyn).solve(np.zeros(2), ref.FIXED_POINT)
+
+
+def _tiny_step(x):
+    """A solver that returns ``x`` with stale (zero) multipliers and sqpmethod's tiny-step
+    status, as it does from a warm start that was already optimal."""
+    def call(**kwargs):
+        return {"x": np.asarray(x, float), "lam_x": np.zeros(len(x)), "lam_g": np.zeros(0)}
+    return call, lambda: {"success": False, "iter_count": 1,
+                          "return_status": "Search_Direction_Becomes_Too_Small"}
+
+
+def test_a_tiny_step_at_a_first_order_optimum_is_a_success(dyn, test_end_state):
+    """Every move pinned at a bound, the cost's gradient pushing out of it: optimal, so
+    the stop on a zero step is a success, and the multipliers kept are the exact ones."""
+    mpc = ClusterMPC(dyn, u_min=-0.01, u_max=0.01, formulation="single_shooting")
+    saturated = mpc.solve(test_end_state, ref.FIXED_POINT)
+    assert saturated.success and np.all(np.abs(saturated.planned) == pytest.approx(0.01))
+    moves = np.clip(saturated.planned[:mpc.n_c].ravel(), -0.01, 0.01)
+    call, stats = _tiny_step(moves)
+    mpc._solver = _FakeSolver(mpc._solver, call, stats)
+    result = mpc.solve(test_end_state, ref.FIXED_POINT)
+    assert result.success and result.fallback is None
+    assert result.status == "Search_Direction_Becomes_Too_Small; first-order optimal"
+    assert np.all(mpc._lam_x != 0.0) and np.all(np.sign(mpc._lam_x) == np.sign(moves))
+
+
+@pytest.mark.parametrize("formulation", FORMULATIONS)
+def test_a_tiny_step_elsewhere_stays_a_failure(dyn, test_end_state, formulation):
+    """Inside the bounds with a non-zero gradient (or for multiple shooting, whose
+    constraints the check does not cover) the tiny-step stop is a failure: fallback."""
+    mpc = ClusterMPC(dyn, formulation=formulation)
+    good = mpc.solve(test_end_state, ref.FIXED_POINT)
+    assert good.success
+    size = mpc._solver.size1_in(0)
+    call, stats = _tiny_step(np.full(size, 0.3))
+    mpc._solver = _FakeSolver(mpc._solver, call, stats)
+    result = mpc.solve(test_end_state, ref.FIXED_POINT)
+    assert not result.success and result.fallback == "shifted_plan"
+    assert result.status == "Search_Direction_Becomes_Too_Small"

@@ -66,6 +66,7 @@ def test_shortened_high_lift_run_and_comparison(tmp_path, monkeypatch):
     text = format_summary(result.summary)
     assert text.startswith("scenario plate_high_lift: completed, 22 c/U simulated")
     assert "valid prediction time" in text and " s\n" not in text.split("wall time")[0]
+    assert "test: NRMSE 1 c/U ahead (controller horizon)  C_L " in text  # n_p x period
     assert "time to stay within 0.05 " in text  # the scenario's reach_radius
     # vorticity images every 0.5 c/U, as foxglove.CompressedImage, read by mcap's own reader
     assert len(folders) == 1 and not Path(folders[0]).exists()  # the image folder is gone
@@ -142,10 +143,12 @@ def test_shortened_low_drag_and_hopping_runs(tmp_path, name, target):
     result = run_scenario(scenario, tmp_path / "run.mcap", quiet=True)
     assert result.summary["status"] == "completed"
     control = result.summary["controllers"]["controller"]
-    # An SQP solve may stop at "Search_Direction_Becomes_Too_Small" when its warm start is
-    # already (nearly) optimal: 1 of these 40 in the low-drag run; its fallback applies.
+    # An SQP solve that stops at "Search_Direction_Becomes_Too_Small" from a warm start
+    # that was already optimal (the jet held at its bound) passes the MPC's first-order
+    # check and counts as solved; before that check 1 (low drag) and 2-4 (hopping) of
+    # these 40 were failures whose fallback applied the same input.
     solver = control["solver"]
-    assert solver["solves"] == 40 and solver["failures"] <= 2
+    assert solver["solves"] == 40 and solver["failures"] == 0
     assert solver["fallbacks"] == solver["failures"]
     replay = load_replay(tmp_path / "run.mcap")
     comparison = plate_comparison(replay)

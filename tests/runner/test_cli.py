@@ -40,7 +40,8 @@ def test_run_prints_the_summary(short_run: ShortRun) -> None:
     for item in ("clusters K", "library terms (all → kept)", "test: prediction NRMSE",
                  "valid prediction time", "time to target", "Kaiser's J", "effort",
                  "residence", "solve time median / p99", "wall time",
-                 "time to stay within 1.0", "unforced: residence", "unforced: Kaiser's J"):
+                 "time to stay within 1.0", "unforced: residence", "unforced: Kaiser's J",
+                 "test: NRMSE 0.1 s ahead (controller horizon)  x "):
         assert item in out, item
     assert "lobe switches" not in out  # a fixed-point target has no lobes
     assert f"log: {short_run.log}" in out
