@@ -5,6 +5,7 @@ mass ratio 1.5, gravity along the stream g L / U^2 = 0.5, released straight at 0
 Prints the settled free-end amplitude, period and Strouhal number over the last 15 L/U.
 
 Usage: PYTHONPATH=. python docs/manual/plate/flapping_filament.py [cells_per_length] [T]
+       [domain_height]   (in L; default 8, the test's; the side boundaries are periodic)
 """
 
 from __future__ import annotations
@@ -22,10 +23,11 @@ from crm_cosim.builtin.plate.solver import PlateFlow
 def main() -> None:
     n = int(sys.argv[1]) if len(sys.argv) > 1 else 24
     duration = float(sys.argv[2]) if len(sys.argv) > 2 else 40.0
+    height = float(sys.argv[3]) if len(sys.argv) > 3 else 8.0
     flow = PlateFlow(cells_per_chord=n, collision="trt", reynolds=200.0, alpha_deg=18.0,
                      structure="flexible", stiffness=0.0015, mass_ratio=1.5,
                      support="hinged", hinge_stiffness=0.0, froude=0.5, domain_length=10.0,
-                     domain_height=8.0, leading_edge_x=2.0, threads=1)
+                     domain_height=height, leading_edge_x=2.0, threads=1)
     start = time.perf_counter()
     t, y = [], []
     while flow.time < duration:
@@ -35,7 +37,8 @@ def main() -> None:
     t, y = np.array(t), np.array(y)
     late = t > duration - 15.0
     period = float(np.diff(upward_crossings(t[late], y[late])).mean())
-    print(json.dumps({"cells_per_length": n, "amplitude": float(np.ptp(y[late]) / 2),
+    print(json.dumps({"cells_per_length": n, "domain_height": height,
+                      "amplitude": float(np.ptp(y[late]) / 2),
                       "period": period, "strouhal": 1.0 / period,
                       "wall_s": time.perf_counter() - start}))
 
