@@ -3,7 +3,8 @@
 :meth:`PlateFlow._immersed_forcing` in numpy is ~40 small array calls per lattice step (a
 few microseconds each), which cost about as much as the lattice step itself at 32 cells per
 chord.  This module does the same arithmetic (up to the order of sums, i.e. to round-off)
-in one C call: placing the markers (``ImmersedBoundary.locate``), the flow at the markers
+in one C call: placing the markers (``ImmersedBoundary.locate``, with the support cells
+rebuilt when a marker's nearest cell changes, ``_support``), the flow at the markers
 (``predict``), the compliance, the filament's BDF2 step with the flow's reaction implicit
 (``Filament.step`` with ``damping``), and spreading the force (``apply``).  What it
 exploits: each marker has 9 support cells and depends on two filament nodes, so the
