@@ -33,11 +33,9 @@ def prediction_metrics(model: Any, t: np.ndarray, X: np.ndarray, U: np.ndarray,
         return {"nrmse": math.nan, "mse": math.nan, "valid_time": 0.0, "duration": 0.0}
     predicted = np.asarray(model.predict(X[0], U, t), dtype=float)
     scale = float(np.sqrt(np.mean(np.sum((X - X.mean(axis=0)) ** 2, axis=1))))
-    error = np.sqrt(np.sum((predicted - X) ** 2, axis=1))
-    error = np.where(np.isfinite(error), error, np.inf)
-    nrmse = float(np.sqrt(np.mean(np.minimum(error, 1e12) ** 2)) / scale) if scale > 0 \
-        else math.nan
-    mse = float(np.mean(np.minimum(error, 1e12) ** 2) / X.shape[1])
+    error = _capped(np.sqrt(np.sum((predicted - X) ** 2, axis=1)))
+    nrmse = float(np.sqrt(np.mean(error ** 2)) / scale) if scale > 0 else math.nan
+    mse = float(np.mean(error ** 2) / X.shape[1])
     bad = np.flatnonzero(error > tolerance * scale)
     valid = float((t[bad[0]] if bad.size else t[-1]) - t[0])
     metrics: dict[str, Any] = {"nrmse": nrmse, "mse": mse, "valid_time": valid,
@@ -61,9 +59,13 @@ def horizon_nrmse(model: Any, t: np.ndarray, X: np.ndarray, U: np.ndarray,
     predicted = np.array([np.asarray(model.predict(X[s], U[s:s + steps + 1],
                                                    t[s:s + steps + 1]), dtype=float)[-1]
                           for s in starts])
-    truth = X[starts + steps]
-    error = np.where(np.isfinite(predicted), predicted - truth, 1e12)
+    error = _capped(np.abs(predicted - X[starts + steps]))
     spread = X.std(axis=0)
     with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(spread > 0, np.sqrt(np.mean(np.minimum(np.abs(error), 1e12) ** 2,
-                                                     axis=0)) / spread, np.nan)
+        return np.where(spread > 0, np.sqrt(np.mean(error ** 2, axis=0)) / spread, np.nan)
+
+
+def _capped(error: np.ndarray) -> np.ndarray:
+    """Errors with a diverged prediction (overflow, NaN) counted as 1e12, so a model that
+    blows up scores badly instead of poisoning the mean."""
+    return np.where(np.isfinite(error), np.minimum(error, 1e12), 1e12)

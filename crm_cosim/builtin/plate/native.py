@@ -473,20 +473,15 @@ int64_t coupled_step(coupling_t *c, const double *pdfs, double *force) {
         const double *kd = c->stiffness, *ko = c->stiffness + n;  /* K's diagonals */
         for (int64_t j = 0; j < n; j++) w2[j] = ws[j] * ws[j];
         for (int64_t i = 0; i < n; i++) {
-            const double *red = sys + i * n;
             mass_row(n, i, cs, sn, c->tail, re, mrow, crow);
             double cen = dot(crow, w2, n), mb = dot(mrow, b, n);
             double el = kd[i] * a[i] + (i > 0 ? ko[i - 1] * a[i - 1] : 0.0)
                         + (i + 1 < n ? ko[i] * a[i + 1] : 0.0);
-            /* K's band first: the row overwrites R's row i (red) */
-            int64_t j0 = i > 0 ? i - 1 : 0, j1 = i + 1 < n ? i + 1 : n - 1;
-            double band[3];
-            for (int64_t j = j0; j <= j1; j++)
-                band[j - i + 1] = (mrow[j] + hh * (j == i ? kd[i] : ko[j < i ? j : i]))
-                                  + h * red[j] * re[j] * dd;
-            double *row = sys + i * n;
+            double *row = sys + i * n;  /* R's row i, overwritten */
             system_row(n, row, mrow, re, h, dd);
-            for (int64_t j = j0; j <= j1; j++) row[j] = band[j - i + 1];
+            row[i] += hh * kd[i];  /* + h^2 K, tridiagonal */
+            if (i > 0) row[i - 1] += hh * ko[i - 1];
+            if (i + 1 < n) row[i + 1] += hh * ko[i];
             if (c->gesv)
                 for (int64_t j = 0; j < n; j++) sys_t[j * n + i] = row[j];
             double elastic = -el + (i == 0 ? c->root * c->angle : 0.0);

@@ -874,13 +874,13 @@ class PlateFlow:
         An explicit (staggered) coupling diverges within a convective time for a soft
         filament (Huang et al.'s, K_B = 0.0015) even at ten times its mass.
         """
-        ib = self._ib
         if self._ib_cells is not None:
             self._force_flat[self._ib_cells] = 0.0
         if self.config.jet == "momentum_source":
             self._force_flat[self._jet_offsets] = self._jet_weight * jet_force
         if self._native is not None:
             return self._native_forcing(src)
+        ib = self._ib
         self._locate_markers()
         predicted = ib.predict(self._pdfs_flat[id(src)], self._force_flat)
         compliance = ib.compliance()
