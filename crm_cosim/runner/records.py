@@ -35,6 +35,9 @@ class RunSummary:
             ``solver``, ``signals``, ``unforced`` ...).
         wall_time: seconds the run took (``None`` before it is known).
         error: the run's error line, if it ended with one.
+        ended_by: the plant that ended the run by terminating (``plant``, ``t``,
+            ``reason``), if one did; the run is then completed at that time.
+        phases_not_run: the phases a terminating plant left unrun.
     """
 
     scenario: str
@@ -46,6 +49,8 @@ class RunSummary:
     controllers: dict[str, Figures] = field(default_factory=dict)
     wall_time: float | None = None
     error: str | None = None
+    ended_by: Figures | None = None
+    phases_not_run: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         """The summary as the JSON tree of the log's ``/metrics`` (unset fields left out)."""
@@ -57,6 +62,9 @@ class RunSummary:
             tree["wall_time"] = self.wall_time
         if self.error is not None:
             tree["error"] = self.error
+        if self.ended_by is not None:
+            tree["ended_by"] = self.ended_by
+            tree["phases_not_run"] = list(self.phases_not_run)
         return tree
 
     @classmethod
@@ -74,4 +82,6 @@ class RunSummary:
                    phases=table("phases"), models=table("models"),
                    controllers=table("controllers"),
                    wall_time=float(wall) if wall is not None else None,
-                   error=str(error) if error else None)
+                   error=str(error) if error else None,
+                   ended_by=tree["ended_by"] if isinstance(tree.get("ended_by"), dict)
+                   else None, phases_not_run=list(tree.get("phases_not_run") or []))

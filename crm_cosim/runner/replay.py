@@ -161,6 +161,9 @@ def replay_summary(replay: Replay) -> RunSummary:
                 figures.setdefault("solver", {})[key] = solver[key]
     if "wall_time" in metrics:
         summary.wall_time = metrics["wall_time"]
+    if isinstance(metrics.get("ended_by"), dict):  # a plant that ended the live run
+        summary.ended_by = metrics["ended_by"]
+        summary.phases_not_run = list(metrics.get("phases_not_run") or [])
     errors = [e.message for e in replay.log.errors() if e.details.get("kind") != "run_end"]
     if metrics.get("error") or errors:
         summary.error = metrics.get("error") or errors[0]

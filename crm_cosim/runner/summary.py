@@ -390,6 +390,11 @@ def format_summary(summary: RunSummary, include_wall_time: bool = True) -> str:
                 for name, figures in groups.get("outputs", {}).items():
                     rows.append((f"phase {phase} ({plant})", f"{name}: mean ± std",
                                  f"{_fmt(figures['mean'])} ± {_fmt(figures['std'], digits=3)}"))
+    if summary.ended_by:
+        ended_by = summary.ended_by
+        rows.append(("run", "ended by", f"plant {ended_by.get('plant')!r} at t = "
+                     f"{_fmt(ended_by.get('t'), unit)}: {ended_by.get('reason')}"))
+        rows.append(("run", "phases not run", ", ".join(summary.phases_not_run) or "none"))
     if summary.error:
         rows.append(("run", "error", summary.error))
     if include_wall_time and summary.wall_time is not None:
