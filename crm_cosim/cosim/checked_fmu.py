@@ -9,12 +9,14 @@ whichever runs the FMU, and an isolated plant says it before its worker exists.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from crm_cosim.cosim import fmi
 from crm_cosim.cosim.fmi_binding import FMIBinding, binding_class
+from crm_cosim.cosim.fmi_values import element_names
 from crm_cosim.cosim.settings import FMUSettings
 from crm_cosim.errors import FMUError
 
@@ -61,8 +63,6 @@ class CheckedFMU:
         self.variables = {v.name: v for v in md.modelVariables}
         self.input_variables = self._pick(inputs, "input", label)
         self.output_variables = self._pick(outputs, "output", label)
-        self.input_names = tuple(v.name for v in self.input_variables)
-        self.output_names = tuple(v.name for v in self.output_variables)
         self.parameters = dict(parameters or {})
         settable = fmi.settable_names(md.modelVariables)
         for key in self.parameters:
@@ -72,6 +72,19 @@ class CheckedFMU:
         #: per parameter: FMPy's setter, the value reference and the converted value
         self.start_values = {key: self._start_value(key, value, label)
                              for key, value in self.parameters.items()}
+        by_reference = {reference: value for _, reference, value in self.start_values.values()}
+        #: each exchanged variable with its shape (``()``: a scalar)
+        self.inputs_with_shapes = [(v, fmi.shape_of(v, by_reference))
+                                   for v in self.input_variables]
+        self.outputs_with_shapes = [(v, fmi.shape_of(v, by_reference))
+                                    for v in self.output_variables]
+        self.input_names = _element_names(self.inputs_with_shapes)
+        self.output_names = _element_names(self.outputs_with_shapes)
+        #: inputs and outputs the defaults leave out (their values are not numbers)
+        self.not_exchanged = [] if inputs is not None and outputs is not None else \
+            [item for item in fmi.not_exchanged(md.modelVariables, self.fmi_version)
+             if (inputs is None and self.variables[item.split(" ")[0]].causality == "input")
+             or (outputs is None and self.variables[item.split(" ")[0]].causality == "output")]
         self.required_step: float | None = None
         interface = md.coSimulation if kind == "cs" else md.modelExchange
         if kind == "cs" and interface.canHandleVariableCommunicationStepSize is False:
@@ -109,12 +122,28 @@ class CheckedFMU:
         return setter, variable.valueReference, converted
 
     def input_starts(self) -> list[float]:
-        """The inputs' start values: the plant's ``parameters`` where they name an input,
-        else the model description's (0 where none).  A plant's ``inputs`` start with
-        them, so a start value applies until something drives the input."""
-        starts = []
-        for variable in self.input_variables:
+        """The inputs' start values, one per value: the plant's ``parameters`` where they
+        name an input, else the model description's (0 where none).  A plant's ``inputs``
+        start with them, so a start value applies until something drives the input."""
+        starts: list[float] = []
+        for variable, shape in self.inputs_with_shapes:
+            size = math.prod(shape) if shape else 1
             given = self.start_values.get(variable.name)
-            start = given[2] if given is not None else variable.start
-            starts.append(float(start) if start is not None else 0.0)
+            if given is None:
+                starts.extend(fmi.start_numbers(variable, size))
+            else:
+                values = given[2] if isinstance(given[2], list) else [given[2]] * size
+                starts.extend(float(x) for x in values)
         return starts
+
+    def notice(self) -> str | None:
+        """The line that says which inputs and outputs the defaults left out, or ``None``."""
+        if not self.not_exchanged:
+            return None
+        return (f"plant {self.name!r}: not exchanged (their values are not numbers, or they "
+                f"are clocked): {', '.join(self.not_exchanged)}")
+
+
+def _element_names(variables: Sequence[tuple[Any, tuple[int, ...]]]) -> tuple[str, ...]:
+    """The names of the values of ``variables`` (an array's elements as ``name[i,j]``)."""
+    return tuple(name for v, shape in variables for name in element_names(v.name, shape))

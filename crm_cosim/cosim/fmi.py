@@ -31,6 +31,14 @@ from crm_cosim.errors import FMUError
 #: floating-point types a plant can exchange (FMI 2.0 / FMI 3.0)
 REAL_TYPES = {"2": ("Real",), "3": ("Float64",)}
 
+#: every type a plant can exchange: the numbers (FMI 2.0 / FMI 3.0); Boolean and
+#: Enumeration values are numbers in a plant's arrays (see :mod:`.fmi_values`)
+NUMERIC_TYPES = {
+    "2": ("Real", "Integer", "Boolean", "Enumeration"),
+    "3": ("Float64", "Float32", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32",
+          "Int64", "UInt64", "Boolean", "Enumeration"),
+}
+
 #: causalities whose variables can be read as a plant's outputs
 OUTPUT_CAUSALITIES = ("output", "local", "parameter", "calculatedParameter")
 
@@ -52,28 +60,81 @@ def settable_names(variables: Any) -> list[str]:
     return [v.name for v in variables if is_settable(v)]
 
 
+def type_problem(variable: Any, fmi_version: str) -> str | None:
+    """Why ``variable``'s values cannot travel through a plant's arrays, or ``None``:
+    they must be numbers (:data:`NUMERIC_TYPES`) and not clocked."""
+    if variable.type == "Clock":
+        return "is a Clock; clocks and clocked variables are not exchanged"
+    if getattr(variable, "clocks", None):
+        return "is clocked; clocks and clocked variables are not exchanged"
+    if variable.type not in NUMERIC_TYPES[fmi_version[:1]]:
+        return (f"is a {variable.type} variable; only numbers (Real, Integer, Boolean and "
+                f"Enumeration variables) can be inputs and outputs; a {variable.type} can be "
+                "given a start value as a parameter")
+    return None
+
+
 def io_problem(variable: Any, what: str, fmi_version: str) -> str | None:
     """Why ``variable`` cannot be a plant's ``what`` (``"input"`` or ``"output"``), or
     ``None`` when it can: an input must have causality input, an output may be an output,
-    a local or a (calculated) parameter; either must be a scalar floating-point variable."""
+    a local or a (calculated) parameter; either must be a number (:func:`type_problem`),
+    a scalar or an array."""
     allowed = ("input",) if what == "input" else OUTPUT_CAUSALITIES
     if variable.causality not in allowed:
         return f"is a {variable.causality} variable, not {'an' if what == 'input' else 'a'} " \
                f"{what} ({' or '.join(allowed)})"
-    real_types = REAL_TYPES[fmi_version[:1]]
-    if variable.type not in real_types:
-        return f"is {variable.type}; only {'/'.join(real_types)} variables can be {what}s"
-    if getattr(variable, "dimensions", None):
-        return f"is an array; only scalar variables can be {what}s"
-    return None
+    return type_problem(variable, fmi_version)
 
 
 def default_io(variables: Any, what: str, fmi_version: str) -> list[Any]:
-    """The variables a plant exchanges when the scenario names none: every scalar
-    floating-point variable of causality ``what``."""
-    real_types = REAL_TYPES[fmi_version[:1]]
-    return [v for v in variables if v.causality == what and v.type in real_types
-            and not getattr(v, "dimensions", None)]
+    """The variables a plant exchanges when the scenario names none: every variable of
+    causality ``what`` whose values are numbers (scalars and arrays)."""
+    return [v for v in variables if v.causality == what
+            and type_problem(v, fmi_version) is None]
+
+
+def not_exchanged(variables: Any, fmi_version: str) -> list[str]:
+    """The inputs and outputs :func:`default_io` leaves out, each as ``"name (why)"``."""
+    return [f"{v.name} ({v.type}{', clocked' if getattr(v, 'clocks', None) else ''})"
+            for v in variables if v.causality in ("input", "output")
+            and type_problem(v, fmi_version) is not None]
+
+
+def shape_of(variable: Any, parameters: dict[int, Any] | None = None) -> tuple[int, ...]:
+    """The shape of an array variable (``()`` for a scalar): each dimension's ``start``,
+    or the value of the structural parameter it names (``parameters``: values given by
+    value reference, else the parameter's start value)."""
+    shape = []
+    for dimension in getattr(variable, "dimensions", None) or ():
+        if dimension.start is not None:
+            shape.append(int(dimension.start))
+            continue
+        given = (parameters or {}).get(dimension.valueReference)
+        size = given if given is not None else dimension.variable.start
+        shape.append(int(size))
+    return tuple(shape)
+
+
+def start_numbers(variable: Any, size: int) -> list[float]:
+    """The start value(s) of a numeric variable as floats (``size`` of them; 0 where the
+    model description gives none), Booleans as 0/1."""
+    start = variable.start
+    if start is None:
+        return [0.0] * size
+    items = start if isinstance(start, list | tuple) else str(start).split()
+    numbers = [_number(item) for item in items]
+    if len(numbers) == 1 and size > 1:
+        numbers = numbers * size
+    return (numbers + [0.0] * size)[:size]
+
+
+def _number(text: Any) -> float:
+    if isinstance(text, bool):
+        return float(text)
+    word = str(text).strip().lower()
+    if word in ("true", "false"):
+        return 1.0 if word == "true" else 0.0
+    return float(word)
 
 
 # ---- reading FMUs ---------------------------------------------------------------------
@@ -227,7 +288,14 @@ def _exact_int(value: Any) -> int:
 
 def start_value_setter(kind: str, value: Any, fmi3: bool = False) -> tuple[str, Any]:
     """The FMPy setter name and the converted value for a parameter or start value of FMI
-    type ``kind``; raises ``TypeError``/``ValueError`` for a value of the wrong type."""
+    type ``kind`` (a list, flat or nested, for an array: a list of converted values);
+    raises ``TypeError``/``ValueError`` for a value of the wrong type."""
+    if isinstance(value, list | tuple):
+        flat = list(np.asarray(value, dtype=object).ravel()) if value else []
+        converted = [start_value_setter(kind, item, fmi3) for item in flat]
+        if not converted:
+            raise ValueError(value)
+        return converted[0][0], [item for _, item in converted]
     if kind in ("Real", "Float64", "Float32"):
         if isinstance(value, bool | np.bool_):
             raise TypeError(value)
@@ -238,6 +306,12 @@ def start_value_setter(kind: str, value: Any, fmi3: bool = False) -> tuple[str, 
         return "setBoolean", bool(value)
     if kind == "String":
         return "setString", str(value)
+    if kind == "Binary":  # bytes, or their hexadecimal digits (TOML has no bytes)
+        if isinstance(value, bytes | bytearray):
+            return "setBinary", bytes(value)
+        if isinstance(value, str):
+            return "setBinary", bytes.fromhex(value.removeprefix("0x"))
+        raise TypeError(value)
     if kind in ("Integer", "Enumeration"):
         return ("setInteger" if not fmi3 else "setInt64"), _exact_int(value)
     return f"set{kind}", _exact_int(value)

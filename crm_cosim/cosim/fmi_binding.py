@@ -24,7 +24,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, ClassVar
 
-from crm_cosim.cosim.fmi_values import ValueBlock, ValueType
+from crm_cosim.cosim.fmi_values import LayoutEntry, SignalLayout, ValueBlock, ValueType
 from crm_cosim.cosim.fmu_log import (
     STATUS,
     LogCollector,
@@ -59,8 +59,6 @@ class FMIBinding:
     TYPES: ClassVar[dict[str, ValueType]]
     #: the floating-point type of a plant's ``inputs`` and ``outputs``
     REAL: ClassVar[str]
-    #: FMPy's name of the checked floating-point setter (before initialisation)
-    SET_REAL: ClassVar[str]
     #: FMPy's names of get, set, free, serialize and deserialize FMU state
     STATE_CALLS: ClassVar[tuple[str, str, str, str, str]]
 
@@ -81,6 +79,18 @@ class FMIBinding:
     def block(cls, references: Sequence[int], type_name: str | None = None) -> ValueBlock:
         """A :class:`ValueBlock` of ``type_name`` (default: the floating-point type)."""
         return ValueBlock(cls.TYPES[type_name or cls.REAL], references)
+
+    @classmethod
+    def layout(cls, variables: Sequence[tuple[Any, tuple[int, ...]]],
+               split_discrete: bool = False) -> SignalLayout:
+        """The :class:`SignalLayout` of FMPy ``variables``, each with its shape (``()``
+        for a scalar); every type must be one of :attr:`TYPES`.  ``split_discrete``:
+        discrete-time variables get blocks of their own (Model Exchange inputs, which FMI
+        lets a plant set in event mode only)."""
+        return SignalLayout([LayoutEntry(v.name, v.valueReference, cls.TYPES[v.type],
+                                         tuple(shape),
+                                         split_discrete and v.variability == "discrete")
+                             for v, shape in variables], cls.TYPES[cls.REAL])
 
     # -- errors ------------------------------------------------------------------------
 
@@ -113,11 +123,10 @@ class FMIBinding:
             raise PlantError(f"plant {self.name!r}: {call} failed ({error})"
                              + (f": {cause}" if cause else "")) from None
 
-    def _terminated(self, outputs: ValueBlock, t: float) -> PlantTerminated:
+    def _terminated(self, outputs: SignalLayout, t: float) -> PlantTerminated:
         """The signal of an FMU that asked to terminate at ``t``, ``outputs`` read there."""
-        if outputs.n:
-            with contextlib.suppress(PlantError):  # else they keep their last values
-                self.read(outputs, t)
+        with contextlib.suppress(PlantError):  # else they keep their last values
+            self.read_all(outputs, t)
         return PlantTerminated(self.name, t, FMU_TERMINATION)
 
     def last_message(self) -> str:
@@ -173,46 +182,90 @@ class FMIBinding:
     def set_start_value(self, key: str, setter: str, reference: int, value: Any,
                         t: float) -> None:
         """Set parameter or start value ``key`` through FMPy's ``setter``."""
-        self.guard(f"setting {key!r}", t, getattr(self.fmu, setter), [reference], [value])
-
-    def set_reals_checked(self, block: ValueBlock, t: float) -> None:
-        """Write ``block``'s values through FMPy's checked setter (before initialisation,
-        where a failure must name FMPy's call)."""
-        self.guard(self.SET_REAL, t, getattr(self.fmu, self.SET_REAL),
-                   list(block.references), [float(x) for x in block.values])
+        values = list(value) if isinstance(value, list) else [value]
+        self.guard(f"setting {key!r}", t, getattr(self.fmu, setter), [reference], values)
 
     def initialize(self, t_start: float) -> None:
         """Enter and exit initialisation mode at ``t_start``."""
         raise NotImplementedError
 
-    def bind(self, *blocks: ValueBlock) -> None:
+    def bind(self, *layouts: SignalLayout) -> None:
         """Pre-bind the raw ctypes calls of the per-step path (FMPy set their argtypes)
-        to the instance and to each block."""
+        to the instance and to each block of ``layouts`` (after :meth:`load`)."""
         self._dll = self.fmu.dll
         self._component = self.fmu.component
-        for block in blocks:
+        for block in (b for layout in layouts for b in layout.blocks):
             block.raw_set = getattr(self._dll, block.type.setter)
             block.raw_get = getattr(self._dll, block.type.getter)
 
     def write(self, block: ValueBlock, t: float) -> None:
         """Set the FMU's variables of ``block`` to its values."""
-        status = block.raw_set(self._component, block.references, block.n, block.buffer,
-                               *block.tail)
+        if not block.n_references:
+            return
+        status = block.raw_set(self._component, block.references, block.n_references,
+                               block.buffer, *block.tail)
         if status > 1:
             raise self.fail(block.type.setter, status, t)
 
     def read(self, block: ValueBlock, t: float) -> None:
         """Fill ``block``'s values from the FMU."""
-        status = block.raw_get(self._component, block.references, block.n, block.buffer,
-                               *block.tail)
+        if not block.n_references:
+            return
+        status = block.raw_get(self._component, block.references, block.n_references,
+                               block.buffer, *block.tail)
         if status > 1:
             raise self.fail(block.type.getter, status, t)
 
-    def co_simulation_step(self, inputs: ValueBlock, outputs: ValueBlock
+    def write_all(self, layout: SignalLayout, t: float,
+                  blocks: Sequence[ValueBlock] | None = None) -> None:
+        """Convert ``layout``'s values and set them (only ``blocks``, if given)."""
+        layout.pack(self.name)
+        for block in layout.blocks if blocks is None else blocks:
+            self.write(block, t)
+
+    def read_all(self, layout: SignalLayout, t: float) -> None:
+        """Get every block of ``layout`` and convert them into its values."""
+        for block in layout.blocks:
+            self.read(block, t)
+        layout.unpack()
+
+    def co_simulation_step(self, inputs: SignalLayout, outputs: SignalLayout
                            ) -> Callable[[float, float], None]:
         """The Co-Simulation step (set inputs, do step, get outputs) as a closure over the
-        pre-bound calls and buffers: the hot path, no allocation, no attribute lookups."""
+        pre-bound calls and buffers: the hot path, no allocation, no attribute lookups.
+        Layouts of one 64-bit floating-point block each get the version's own closure
+        (:meth:`_real_step`); any other the general one (:meth:`_typed_step`)."""
+        if inputs.direct and outputs.direct:
+            empty = self.block([])
+            return self._real_step(inputs.blocks[0] if inputs.blocks else empty,
+                                   outputs.blocks[0] if outputs.blocks else empty, outputs)
+        return self._typed_step(inputs, outputs)
+
+    def _real_step(self, inputs: ValueBlock, outputs: ValueBlock, layout: SignalLayout
+                   ) -> Callable[[float, float], None]:
         raise NotImplementedError
+
+    def _do_step(self, outputs: SignalLayout) -> Callable[[float, float], None]:
+        """The version's do-step call alone, raising as the version's closure does."""
+        raise NotImplementedError
+
+    def _typed_step(self, inputs: SignalLayout, outputs: SignalLayout
+                    ) -> Callable[[float, float], None]:
+        """The step of plants with variables of several types: convert, set each input
+        block, do the step, get each output block, convert."""
+        do_step, write, read = self._do_step(outputs), self.write, self.read
+        in_blocks, out_blocks, name = tuple(inputs.blocks), tuple(outputs.blocks), self.name
+        pack, unpack = inputs.pack, outputs.unpack
+
+        def step(t: float, h: float) -> None:
+            pack(name)
+            for block in in_blocks:
+                write(block, t)
+            do_step(t, h)  # a termination raises with the outputs read and converted
+            for block in out_blocks:
+                read(block, t + h)
+            unpack()
+        return step
 
     def release(self) -> None:
         """Terminate and free the instance and unload its library (after a fatal status:
@@ -312,9 +365,15 @@ class FMI2Binding(FMIBinding):
 
     TYPES: ClassVar[dict[str, ValueType]] = {
         "Real": ValueType("Real", ctypes.c_double, "fmi2SetReal", "fmi2GetReal", False),
+        "Integer": ValueType("Integer", ctypes.c_int, "fmi2SetInteger", "fmi2GetInteger",
+                             False, "integer"),
+        "Enumeration": ValueType("Enumeration", ctypes.c_int, "fmi2SetInteger",
+                                 "fmi2GetInteger", False, "integer"),
+        # fmi2Boolean is an int
+        "Boolean": ValueType("Boolean", ctypes.c_int, "fmi2SetBoolean", "fmi2GetBoolean",
+                             False, "boolean"),
     }
     REAL = "Real"
-    SET_REAL = "setReal"
     STATE_CALLS = ("getFMUstate", "setFMUstate", "freeFMUstate", "serializeFMUstate",
                    "deSerializeFMUstate")
 
@@ -353,19 +412,33 @@ class FMI2Binding(FMIBinding):
         self.guard("fmi2EnterInitializationMode", t_start, self.fmu.enterInitializationMode)
         self.guard("fmi2ExitInitializationMode", t_start, self.fmu.exitInitializationMode)
 
-    def co_simulation_step(self, inputs: ValueBlock, outputs: ValueBlock
-                           ) -> Callable[[float, float], None]:
-        """fmi2SetReal, fmi2DoStep, fmi2GetReal on pre-bound buffers (see the base)."""
-        component, set_real, get_real = self._component, inputs.raw_set, outputs.raw_get
-        do_step = self._dll.fmi2DoStep
-        in_vr, in_c, n_in = inputs.references, inputs.buffer, inputs.n
-        out_vr, out_c, n_out = outputs.references, outputs.buffer, outputs.n
+    def _do_step(self, outputs: SignalLayout) -> Callable[[float, float], None]:
+        component, do_step, problem = self._component, self._dll.fmi2DoStep, \
+            self._fmi2_problem(outputs)
+
+        def step(t: float, h: float) -> None:
+            status = do_step(component, t, h, 1)
+            if status > 1:
+                raise problem(status, t)
+        return step
+
+    def _fmi2_problem(self, outputs: SignalLayout) -> Callable[[int, float], BaseException]:
         fail = self.fail
 
         def problem(status: int, t: float) -> BaseException:
             ended = self._fmi2_terminated_at(t) if status == _DISCARD else None
             return fail("fmi2DoStep", status, t) if ended is None \
                 else self._terminated(outputs, ended)
+        return problem
+
+    def _real_step(self, inputs: ValueBlock, outputs: ValueBlock, layout: SignalLayout
+                   ) -> Callable[[float, float], None]:
+        """fmi2SetReal, fmi2DoStep, fmi2GetReal on pre-bound buffers (see the base)."""
+        component, set_real, get_real = self._component, inputs.raw_set, outputs.raw_get
+        do_step = self._dll.fmi2DoStep
+        in_vr, in_c, n_in = inputs.references, inputs.buffer, inputs.n
+        out_vr, out_c, n_out = outputs.references, outputs.buffer, outputs.n
+        fail, problem = self.fail, self._fmi2_problem(layout)
 
         def step(t: float, h: float) -> None:
             if n_in:
@@ -413,9 +486,19 @@ class FMI3Binding(FMIBinding):
     TYPES: ClassVar[dict[str, ValueType]] = {
         "Float64": ValueType("Float64", ctypes.c_double, "fmi3SetFloat64", "fmi3GetFloat64",
                              True),
+        "Float32": ValueType("Float32", ctypes.c_float, "fmi3SetFloat32", "fmi3GetFloat32",
+                             True),
+        **{name: ValueType(name, ctype, f"fmi3Set{name}", f"fmi3Get{name}", True, "integer")
+           for name, ctype in (("Int8", ctypes.c_int8), ("UInt8", ctypes.c_uint8),
+                               ("Int16", ctypes.c_int16), ("UInt16", ctypes.c_uint16),
+                               ("Int32", ctypes.c_int32), ("UInt32", ctypes.c_uint32),
+                               ("Int64", ctypes.c_int64), ("UInt64", ctypes.c_uint64))},
+        "Enumeration": ValueType("Enumeration", ctypes.c_int64, "fmi3SetInt64",
+                                 "fmi3GetInt64", True, "integer"),
+        "Boolean": ValueType("Boolean", ctypes.c_bool, "fmi3SetBoolean", "fmi3GetBoolean",
+                             True, "boolean"),
     }
     REAL = "Float64"
-    SET_REAL = "setFloat64"
     STATE_CALLS = ("getFMUState", "setFMUState", "freeFMUState", "serializeFMUState",
                    "deserializeFMUState")
 
@@ -442,15 +525,10 @@ class FMI3Binding(FMIBinding):
                    None, t_start)
         self.guard("fmi3ExitInitializationMode", t_start, self.fmu.exitInitializationMode)
 
-    def co_simulation_step(self, inputs: ValueBlock, outputs: ValueBlock
-                           ) -> Callable[[float, float], None]:
-        """fmi3SetFloat64, fmi3DoStep, fmi3GetFloat64 on pre-bound buffers; a step whose
-        FMU asks to terminate raises :class:`~crm_cosim.cosim.plant.PlantTerminated`, one
-        that ends early otherwise is an error (see the base)."""
-        component, set_real, get_real = self._component, inputs.raw_set, outputs.raw_get
-        do_step = self._dll.fmi3DoStep
-        in_vr, in_c, n_in = inputs.references, inputs.buffer, inputs.n
-        out_vr, out_c, n_out = outputs.references, outputs.buffer, outputs.n
+    def _step_call(self, outputs: SignalLayout
+                   ) -> tuple[Any, tuple[Any, ...], Any, Callable[[int, float], BaseException]]:
+        """fmi3DoStep, its output flags (by reference), the terminate and early-return
+        flags, and the error or signal of a step that did not end as asked."""
         fail = self.fail
         event_needed, terminate = ctypes.c_bool(False), ctypes.c_bool(False)
         early, last_time = ctypes.c_bool(False), ctypes.c_double(0.0)
@@ -465,17 +543,41 @@ class FMI3Binding(FMIBinding):
                 return self._terminated(outputs, last_time.value)
             return PlantError(f"plant {self.name!r}: fmi3DoStep returned early at "
                               f"t={last_time.value:.6g}")
+        return self._dll.fmi3DoStep, refs, (terminate, early), problem
+
+    def _do_step(self, outputs: SignalLayout) -> Callable[[float, float], None]:
+        component = self._component
+        do_step, refs, (terminate, early), problem = self._step_call(outputs)
+
+        def step(t: float, h: float) -> None:
+            status = do_step(component, t, h, True, *refs)
+            if status > 1 or terminate.value or early.value:
+                raise problem(status, t)
+        return step
+
+    def _real_step(self, inputs: ValueBlock, outputs: ValueBlock, layout: SignalLayout
+                   ) -> Callable[[float, float], None]:
+        """fmi3SetFloat64, fmi3DoStep, fmi3GetFloat64 on pre-bound buffers; a step whose
+        FMU asks to terminate raises :class:`~crm_cosim.cosim.plant.PlantTerminated`, one
+        that ends early otherwise is an error (see the base)."""
+        component, set_real, get_real = self._component, inputs.raw_set, outputs.raw_get
+        in_vr, in_c, n_in, nv_in = (inputs.references, inputs.buffer, inputs.n_references,
+                                    inputs.n)
+        out_vr, out_c, n_out, nv_out = (outputs.references, outputs.buffer,
+                                        outputs.n_references, outputs.n)
+        fail = self.fail
+        do_step, refs, (terminate, early), problem = self._step_call(layout)
 
         def step(t: float, h: float) -> None:
             if n_in:
-                status = set_real(component, in_vr, n_in, in_c, n_in)
+                status = set_real(component, in_vr, n_in, in_c, nv_in)
                 if status > 1:
                     raise fail("fmi3SetFloat64", status, t)
             status = do_step(component, t, h, True, *refs)
             if status > 1 or terminate.value or early.value:
                 raise problem(status, t)
             if n_out:
-                status = get_real(component, out_vr, n_out, out_c, n_out)
+                status = get_real(component, out_vr, n_out, out_c, nv_out)
                 if status > 1:
                     raise fail("fmi3GetFloat64", status, t + h)
         return step

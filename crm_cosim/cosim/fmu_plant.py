@@ -100,12 +100,12 @@ class FMUPlant(Plant):
         self._start_values = checked.start_values
         self.binding = checked.binding_class(self.path, self.model_description,
                                              self.settings.kind, self.name)
-        self._input_block = self.binding.block([v.valueReference
-                                                for v in checked.input_variables])
-        self._output_block = self.binding.block([v.valueReference
-                                                 for v in checked.output_variables])
-        self.inputs = self._input_block.values
-        self.outputs = self._output_block.values
+        cls = checked.binding_class
+        self._input_layout = cls.layout(checked.inputs_with_shapes,
+                                        split_discrete=self.settings.kind == "me")
+        self._output_layout = cls.layout(checked.outputs_with_shapes)
+        self.inputs = self._input_layout.values
+        self.outputs = self._output_layout.values
         self.inputs[:] = checked.input_starts()
         self._n_in, self._n_out = len(self.inputs), len(self.outputs)
         self._unzip_dir: str | None = None
@@ -150,13 +150,13 @@ class FMUPlant(Plant):
     def _load(self, t_start: float) -> None:
         binding = self.binding
         binding.load(str(self._unzip_dir), t_start)
+        binding.bind(self._input_layout, self._output_layout)
         for key, (setter, reference, value) in self._start_values.items():
             binding.set_start_value(key, setter, reference, value, t_start)
-        if self._n_in:
-            binding.set_reals_checked(self._input_block, t_start)
+        if self._n_in:  # every input, discrete ones too: allowed before initialisation
+            binding.write_all(self._input_layout, t_start)
         binding.initialize(t_start)
         self._time = t_start
-        binding.bind(self._input_block, self._output_block)
         self._start(t_start)
         self._read_outputs(t_start)
 
@@ -167,7 +167,7 @@ class FMUPlant(Plant):
 
     def _read_outputs(self, t: float) -> None:
         if self._n_out:
-            self.binding.read(self._output_block, t)
+            self.binding.read_all(self._output_layout, t)
 
     def _not_initialised(self) -> PlantError:
         return PlantError(f"plant {self.name!r} is not initialised (or already terminated)")
@@ -225,7 +225,7 @@ class CoSimulationPlant(FMUPlant):
 
     def _start(self, t_start: float) -> None:
         # the binding's closure shadows the method below: the hot path
-        self.step = self.binding.co_simulation_step(self._input_block, self._output_block)
+        self.step = self.binding.co_simulation_step(self._input_layout, self._output_layout)
 
     def step(self, t: float, h: float) -> None:
         """One communication step (this method only runs before :meth:`initialize` or
@@ -263,6 +263,7 @@ class ModelExchangePlant(FMUPlant):
         if self.system.nz:
             self.system.event_indicators()
         self._held = self.inputs.copy()
+        self._held_discrete = self._input_layout.discrete_values()
         self.integrator = copy.deepcopy(self.settings.make_integrator())
         self.integrator.start(self.system, t_start)
 
@@ -272,8 +273,14 @@ class ModelExchangePlant(FMUPlant):
         if self.binding.fmu is None:
             raise self._not_initialised()
         if self._n_in:
-            self.binding.write(self._input_block, t)
+            layout = self._input_layout
+            self.binding.write_all(layout, t, layout.continuous_blocks)
             if not np.array_equal(self.inputs, self._held):
+                if layout.discrete_blocks and not np.array_equal(
+                        layout.discrete_values(), self._held_discrete):
+                    # FMI sets discrete inputs in event mode only: their change is an event
+                    self._held_discrete = layout.discrete_values()
+                    self._event_iteration(t, inputs=layout.discrete_blocks)
                 # a new input acts exactly from t on (CVODE, for one, integrates past the
                 # output time internally)
                 self._held[:] = self.inputs
@@ -287,11 +294,15 @@ class ModelExchangePlant(FMUPlant):
         self.system.get_states()
         self.integrator.restart(t)
 
-    def _event_iteration(self, t: float, initial: bool = False) -> None:
-        """Event mode: iterate the discrete states, then back to continuous-time mode."""
+    def _event_iteration(self, t: float, initial: bool = False,
+                         inputs: Sequence[Any] = ()) -> None:
+        """Event mode: set the ``inputs`` blocks (discrete inputs), iterate the discrete
+        states, then back to continuous-time mode."""
         binding = self.binding
         if not initial:
             binding.enter_event_mode(t)
+        for block in inputs:
+            binding.write(block, t)
         while True:
             needs_update, terminate, values_changed, next_defined, next_time = \
                 binding.update_discrete_states(t)

@@ -42,6 +42,9 @@ class IsolatedPlant(Plant):
         self.input_names = checked.input_names
         self.output_names = checked.output_names
         self.parameters = checked.parameters
+        # the worker's plant is asked for the same variables (an array by its own name)
+        self._variables = ([v.name for v in checked.input_variables],
+                           [v.name for v in checked.output_variables])
         self.description = checked.description + ", in a worker process"
         self.required_step = checked.required_step
         self._channel = WorkerChannel(self.name, self.path, len(self.input_names),
@@ -72,7 +75,7 @@ class IsolatedPlant(Plant):
         if not self.path.is_dir():
             self._unzip_dir = extraction_folder(self)
         spec = dict(path=str(self.path.resolve()), name=self.name,
-                    inputs=list(self.input_names), outputs=list(self.output_names),
+                    inputs=self._variables[0], outputs=self._variables[1],
                     parameters=self.parameters, settings=self.settings.in_process())
         self.step = self._channel.step  # shadows the method below: the hot path
         self._initialized = True

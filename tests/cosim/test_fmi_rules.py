@@ -54,7 +54,9 @@ def test_settable_follows_the_standard(described, settable):
         (variable("input"), "output", "is a input variable, not a output"),
         (variable("input"), "input", None),
         (variable("output"), "input", "is a output variable, not an input"),
-        (variable("output", type_="Integer"), "output", "is Integer; only Real"),
+        (variable("output", type_="Integer"), "output", None),
+        (variable("input", type_="Boolean"), "input", None),
+        (variable("output", type_="String"), "output", "is a String variable; only numbers"),
     ],
 )
 def test_what_can_be_an_input_or_an_output(described, what, problem):
