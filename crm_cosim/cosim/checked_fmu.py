@@ -17,6 +17,7 @@ from typing import Any
 from crm_cosim.cosim import fmi
 from crm_cosim.cosim.fmi_binding import FMIBinding, binding_class
 from crm_cosim.cosim.fmi_values import element_names
+from crm_cosim.cosim.protocols import SignalField
 from crm_cosim.cosim.settings import FMUSettings
 from crm_cosim.errors import FMUError
 
@@ -80,6 +81,12 @@ class CheckedFMU:
                                     for v in self.output_variables]
         self.input_names = _element_names(self.inputs_with_shapes)
         self.output_names = _element_names(self.outputs_with_shapes)
+        types = self.binding_class.TYPES
+        #: the exchanged variables as a log records them (their types and shapes)
+        self.input_fields = tuple(SignalField(v.name, types[v.type].number, shape)
+                                  for v, shape in self.inputs_with_shapes)
+        self.output_fields = tuple(SignalField(v.name, types[v.type].number, shape)
+                                   for v, shape in self.outputs_with_shapes)
         #: inputs and outputs the defaults leave out (their values are not numbers)
         self.not_exchanged = [] if inputs is not None and outputs is not None else \
             [item for item in fmi.not_exchanged(md.modelVariables, self.fmi_version)

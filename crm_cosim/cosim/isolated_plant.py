@@ -41,6 +41,7 @@ class IsolatedPlant(Plant):
         self.name = checked.name
         self.input_names = checked.input_names
         self.output_names = checked.output_names
+        self.input_fields, self.output_fields = checked.input_fields, checked.output_fields
         self.parameters = checked.parameters
         # the worker's plant is asked for the same variables (an array by its own name)
         self._variables = ([v.name for v in checked.input_variables],

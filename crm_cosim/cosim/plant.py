@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from crm_cosim.cosim.protocols import PlantInfo
+from crm_cosim.cosim.protocols import PlantInfo, SignalField
 
 #: the reason of a :class:`PlantTerminated` raised for an FMU that asked to terminate
 FMU_TERMINATION = "the FMU requested termination"
@@ -56,9 +56,14 @@ class Plant:
     inputs: np.ndarray
     outputs: np.ndarray
 
+    #: the variables behind :attr:`inputs`/:attr:`outputs` (empty: one float per name)
+    input_fields: tuple[SignalField, ...] = ()
+    output_fields: tuple[SignalField, ...] = ()
+
     def info(self) -> PlantInfo:
         """Static description handed to observers."""
-        return PlantInfo(self.name, self.input_names, self.output_names, self.description)
+        return PlantInfo(self.name, self.input_names, self.output_names, self.description,
+                         self.input_fields, self.output_fields)
 
     def initialize(self, t_start: float) -> None:
         """Prepare for stepping from ``t_start`` and fill :attr:`outputs` at ``t_start``."""

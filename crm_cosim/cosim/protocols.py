@@ -9,6 +9,7 @@ forwards to every observer.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any, Literal, Protocol, runtime_checkable
 
@@ -34,13 +35,39 @@ class Event:
 
 
 @dataclass(frozen=True)
+class SignalField:
+    """One variable of a plant's ``inputs`` or ``outputs`` as a log records it: its name,
+    what its values are (``"float"``, ``"integer"``, ``"boolean"``) and its shape (``()``
+    for a scalar; an array's values are consecutive in the plant's array, row-major)."""
+
+    name: str
+    number: str = "float"
+    shape: tuple[int, ...] = ()
+
+    @property
+    def size(self) -> int:
+        """The number of values."""
+        return math.prod(self.shape) if self.shape else 1
+
+
+@dataclass(frozen=True)
 class PlantInfo:
-    """Static description of one plant, given to observers at start."""
+    """Static description of one plant, given to observers at start.  ``input_fields``
+    and ``output_fields`` describe the variables behind ``inputs``/``outputs`` (types and
+    shapes); empty means one float scalar per name."""
 
     name: str
     inputs: tuple[str, ...]
     outputs: tuple[str, ...]
     description: str = ""
+    input_fields: tuple[SignalField, ...] = ()
+    output_fields: tuple[SignalField, ...] = ()
+
+    def fields(self, which: str) -> tuple[SignalField, ...]:
+        """The fields of ``"inputs"`` or ``"outputs"`` (one float scalar per name when
+        none were given)."""
+        given = self.input_fields if which == "inputs" else self.output_fields
+        return given or tuple(SignalField(name) for name in getattr(self, which))
 
 
 @dataclass(frozen=True)

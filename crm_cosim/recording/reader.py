@@ -314,6 +314,11 @@ def read_log(path: str | Path) -> RunLog:
         if not outputs and messages:
             outputs = tuple(messages[0]["outputs"])
         t = np.array([m["t"] for m in messages], dtype=float)
+        arrays = bool(messages) and any(isinstance(value, list) for key in ("inputs", "outputs")
+                                        for value in messages[0][key].values())
+        if arrays:  # an array variable's values as the plant's columns name[i,j]
+            messages = [{**m, "inputs": _flat(m["inputs"]), "outputs": _flat(m["outputs"])}
+                        for m in messages]
         U = np.array([[_number(m["inputs"].get(v)) for v in inputs] for m in messages],
                      dtype=float).reshape(len(messages), len(inputs))
         Y = np.array([[_number(m["outputs"].get(v)) for v in outputs] for m in messages],
@@ -381,4 +386,18 @@ def _json_object(payload: bytes, kind: type = dict) -> Any:
 
 
 def _number(value: Any) -> float:
-    return np.nan if value is None else float(value)
+    return np.nan if value is None else float(value)  # a boolean is 0 or 1
+
+
+def _flat(values: dict[str, Any]) -> dict[str, Any]:
+    """A message's values with each array spread into its elements, ``name[i,j]``
+    (1-based, row-major: the names of a plant's columns)."""
+    flat: dict[str, Any] = {}
+    for name, value in values.items():
+        if not isinstance(value, list):
+            flat[name] = value
+            continue
+        array = np.array(value, dtype=object)
+        for index in np.ndindex(*array.shape):
+            flat[f"{name}[{','.join(str(i + 1) for i in index)}]"] = array[index]
+    return flat

@@ -70,29 +70,72 @@ class _Topic:
 
 
 class _PlantChannel:
-    """A plant's channel with its pre-built JSON template (one ``%`` format per step)."""
+    """A plant's channel with its pre-built JSON template (one ``%`` format per step).
 
-    __slots__ = ("log", "mirror", "steps", "template", "n_values", "input_names",
-                 "output_names")
+    Float values are written with ``%r`` (the shortest repr that round-trips), integers
+    with ``%d``, booleans as ``true``/``false`` and arrays as (nested) JSON arrays, as the
+    plant's :class:`~crm_cosim.cosim.protocols.SignalField` objects say; a plant of float
+    scalars only (most) pays nothing for the others."""
 
-    def __init__(self, topic: _Topic, inputs: Sequence[str], outputs: Sequence[str]):
+    __slots__ = ("log", "mirror", "steps", "template", "n_values", "input_fields",
+                 "output_fields", "n_inputs", "booleans")
+
+    def __init__(self, topic: _Topic, inputs: Sequence[Any], outputs: Sequence[Any]):
         self.log = topic.log
         self.mirror = topic.mirror
         self.steps = 0
-        self.input_names = tuple(inputs)
-        self.output_names = tuple(outputs)
-        fields_in = ",".join(f"{schemas.json_key(v)}:%r" for v in inputs)
-        fields_out = ",".join(f"{schemas.json_key(v)}:%r" for v in outputs)
+        self.input_fields = tuple(inputs)
+        self.output_fields = tuple(outputs)
+        self.n_inputs = sum(f.size for f in self.input_fields)
+        fields_in = ",".join(_field_template(f) for f in self.input_fields)
+        fields_out = ",".join(_field_template(f) for f in self.output_fields)
         self.template = '{"t":%r,"inputs":{' + fields_in + '},"outputs":{' + fields_out + "}}"
-        self.n_values = len(inputs) + len(outputs)
+        self.n_values = self.n_inputs + sum(f.size for f in self.output_fields)
+        positions, start = [], 0
+        for f in self.input_fields + self.output_fields:
+            if f.number == "boolean":
+                positions.extend(range(start, start + f.size))
+            start += f.size
+        #: the positions of boolean values (written as ``true``/``false``)
+        self.booleans = tuple(positions)
+
+    def encode(self, t: float, values: list[Any]) -> bytes:
+        """JSON for a step whose values are all finite."""
+        for i in self.booleans:
+            values[i] = "true" if values[i] else "false"
+        return (self.template % (t, *values)).encode()
 
     def encode_slow(self, t: float, values: list[float]) -> bytes:
         """JSON for a step with non-finite values (written as ``null``)."""
-        n_in = len(self.input_names)
         return schemas.dumps({"t": t,
-                              "inputs": dict(zip(self.input_names, values[:n_in], strict=True)),
-                              "outputs": dict(zip(self.output_names, values[n_in:],
-                                                  strict=True))})
+                              "inputs": _structured(self.input_fields, values[:self.n_inputs]),
+                              "outputs": _structured(self.output_fields,
+                                                     values[self.n_inputs:])})
+
+
+def _field_template(field: Any) -> str:
+    """The ``%`` template of one field's values (see :class:`_PlantChannel`)."""
+    one = {"float": "%r", "integer": "%d", "boolean": "%s"}[field.number]
+    text = one
+    for size in reversed(field.shape):
+        text = "[" + ",".join([text] * size) + "]"
+    return f"{schemas.json_key(field.name)}:{text}"
+
+
+def _structured(fields: Sequence[Any], values: Sequence[float]) -> dict[str, Any]:
+    """The fields' values as JSON-ready objects (arrays nested, integers and booleans as
+    such, non-finite values as ``None``)."""
+    out: dict[str, Any] = {}
+    start = 0
+    for f in fields:
+        chunk = np.asarray(values[start:start + f.size], dtype=float)
+        start += f.size
+        items: list[Any] = [None if not np.isfinite(x) else
+                            (bool(x) if f.number == "boolean" else
+                             int(x) if f.number == "integer" else float(x)) for x in chunk]
+        out[f.name] = np.array(items, dtype=object).reshape(f.shape).tolist() \
+            if f.shape else items[0]
+    return out
 
 
 class _LogStream:
@@ -282,9 +325,16 @@ class MCAPRecorder(Observer):
                         "description": plant.description,
                         "step_size": repr(float(info.step_size))}
             # not in _topics: a plant's channel counts its own steps
+            inputs, outputs = plant.fields("inputs"), plant.fields("outputs")
+            if plant.input_fields or plant.output_fields:
+                metadata["fields"] = json.dumps(
+                    {which: [[f.name, f.number, list(f.shape)] for f in fields]
+                     for which, fields in (("inputs", inputs), ("outputs", outputs))})
             entry = self._channel(
-                topic, schemas.plant_schema(plant.name, plant.inputs, plant.outputs), metadata)
-            self._plants[plant.name] = _PlantChannel(entry, plant.inputs, plant.outputs)
+                topic, schemas.plant_schema(plant.name, plant.inputs, plant.outputs,
+                                            plant.input_fields, plant.output_fields),
+                metadata)
+            self._plants[plant.name] = _PlantChannel(entry, inputs, outputs)
 
     def flush(self) -> None:
         """Write the chunk in progress and hand everything to the operating system (a
@@ -302,7 +352,8 @@ class MCAPRecorder(Observer):
         values = inputs.tolist() + outputs.tolist()
         total = sum(values)
         if total - total == 0.0:  # all finite (NaN/Inf would poison the sum)
-            data = (channel.template % (t, *values)).encode()
+            data = (channel.template % (t, *values)).encode() if not channel.booleans \
+                else channel.encode(t, values)
         else:
             data = channel.encode_slow(t, values)
         ns = int(t * 1e9 + 0.5)  # seconds_to_ns, inlined: this runs every step

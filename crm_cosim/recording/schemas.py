@@ -80,8 +80,29 @@ def foxglove_compressed_image_schema() -> dict[str, Any]:
     }
 
 
-def plant_schema(name: str, inputs: Sequence[str], outputs: Sequence[str]) -> dict[str, Any]:
-    """Schema of ``/plant/<name>``: time, inputs and outputs as named number fields."""
+_VALUE_SCHEMA = {"float": _NUMBER, "integer": {"type": ["integer", "null"]},
+                 "boolean": {"type": ["boolean", "null"]}}
+
+
+def field_schema(number: str, shape: Sequence[int] = ()) -> dict[str, Any]:
+    """The schema of one plant variable: a number, integer or boolean, nested in arrays
+    as its shape says."""
+    schema = dict(_VALUE_SCHEMA[number])
+    for size in reversed(tuple(shape)):
+        schema = {"type": "array", "items": schema, "minItems": size, "maxItems": size}
+    return schema
+
+
+def plant_schema(name: str, inputs: Sequence[str], outputs: Sequence[str],
+                 input_fields: Sequence[Any] = (), output_fields: Sequence[Any] = ()
+                 ) -> dict[str, Any]:
+    """Schema of ``/plant/<name>``: time, inputs and outputs as named fields (numbers, or
+    as ``input_fields``/``output_fields`` describe them: integers, booleans, arrays)."""
+    def properties(names: Sequence[str], fields: Sequence[Any]) -> dict[str, Any]:
+        if not fields:
+            return {v: dict(_NUMBER) for v in names}
+        return {f.name: field_schema(f.number, f.shape) for f in fields}
+
     return {
         "title": f"crm_cosim.PlantStep.{name}",
         "description": f"One communication step of plant {name!r}: inputs applied over the "
@@ -89,8 +110,8 @@ def plant_schema(name: str, inputs: Sequence[str], outputs: Sequence[str]) -> di
         "type": "object",
         "properties": {
             "t": {"type": "number", "description": "simulation time [s]"},
-            "inputs": {"type": "object", "properties": {v: dict(_NUMBER) for v in inputs}},
-            "outputs": {"type": "object", "properties": {v: dict(_NUMBER) for v in outputs}},
+            "inputs": {"type": "object", "properties": properties(inputs, input_fields)},
+            "outputs": {"type": "object", "properties": properties(outputs, output_fields)},
         },
         "required": ["t", "inputs", "outputs"],
     }
