@@ -74,6 +74,12 @@ class CheckedFMU:
         self.start_values = {key: self._start_value(key, value, label)
                              for key, value in self.parameters.items()}
         by_reference = {reference: value for _, reference, value in self.start_values.values()}
+        for key, (_, _, value) in self.start_values.items():
+            variable = self.variables[key]
+            size = math.prod(fmi.shape_of(variable, by_reference) or (1,))
+            if getattr(variable, "dimensions", None) and isinstance(value, list) \
+                    and len(value) != size:
+                raise FMUError(f"{label}: {key!r} has {size} values; {len(value)} given")
         #: each exchanged variable with its shape (``()``: a scalar)
         self.inputs_with_shapes = [(v, fmi.shape_of(v, by_reference))
                                    for v in self.input_variables]
@@ -120,6 +126,9 @@ class CheckedFMU:
 
     def _start_value(self, key: str, value: Any, label: str) -> tuple[str, int, Any]:
         variable = self.variables[key]
+        if isinstance(value, list | tuple) and not getattr(variable, "dimensions", None):
+            raise FMUError(f"{label}: {key!r} is a scalar {variable.type} variable; "
+                           f"{value!r} is a list")
         try:
             setter, converted = fmi.start_value_setter(variable.type, value,
                                                        self.fmi_version.startswith("3"))

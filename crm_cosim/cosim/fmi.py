@@ -271,7 +271,12 @@ def describe_fmu(path: str | Path) -> str:
             start = _format_start(v)
             start_text = f" = {start}" if start else ""
             desc = f"  {v.description}" if v.description else ""
-            lines.append(f"  {v.name}: {v.type}{unit}{start_text}  ({v.variability}){desc}")
+            shape = shape_of(v)
+            dims = f"[{','.join(str(n) for n in shape)}]" if shape else ""
+            unused = title != "parameters" and type_problem(v, str(md.fmiVersion)) is not None
+            note = ", not exchanged" if unused else ""
+            lines.append(f"  {v.name}: {v.type}{dims}{unit}{start_text}  "
+                         f"({v.variability}{note}){desc}")
     return "\n".join(lines)
 
 

@@ -130,7 +130,8 @@ class SignalLayout:
         self._discrete_positions = np.concatenate(
             [p for b, p in zip(self.blocks, self._positions, strict=True)
              if b in self.discrete_blocks] or [np.zeros(0, np.intp)])
-        self._converters = [(block, positions, _packer(block, positions))
+        names = self.names
+        self._converters = [(block, positions, _packer(block, [names[i] for i in positions]))
                             for block, positions in zip(self.blocks, self._positions,
                                                         strict=True)]
 
@@ -170,8 +171,9 @@ def element_names(name: str, shape: tuple[int, ...]) -> list[str]:
     return [f"{name}[{','.join(str(i + 1) for i in index)}]" for index in np.ndindex(*shape)]
 
 
-def _packer(block: ValueBlock, positions: np.ndarray) -> Any:
-    """The conversion of a block's floats into its buffer (see the module docstring)."""
+def _packer(block: ValueBlock, names: Sequence[str]) -> Any:
+    """The conversion of a block's floats (the values of ``names``) into its buffer (see
+    the module docstring)."""
     number = block.type.number
     if number == "float":
         def pack_float(block: ValueBlock, values: np.ndarray, plant: str) -> None:
@@ -181,9 +183,11 @@ def _packer(block: ValueBlock, positions: np.ndarray) -> Any:
     low, high = block.type.limits if number == "integer" else (0.0, 1.0)
 
     def pack_integer(block: ValueBlock, values: np.ndarray, plant: str) -> None:
-        if not np.all(np.isfinite(values)):
-            raise PlantError(f"plant {plant!r}: a {block.type.name} input cannot be set to "
-                             f"{values[~np.isfinite(values)][0]!r}")
+        finite = np.isfinite(values)
+        if not finite.all():
+            bad = int(np.argmin(finite))
+            raise PlantError(f"plant {plant!r}: input {names[bad]!r} ({block.type.name}) "
+                             f"cannot be set to {float(values[bad])!r}")
         rounded = np.rint(values)
         if number == "boolean":
             block.values[:] = rounded != 0

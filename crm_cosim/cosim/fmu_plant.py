@@ -95,6 +95,7 @@ class FMUPlant(Plant):
         self.input_names = checked.input_names
         self.output_names = checked.output_names
         self.input_fields, self.output_fields = checked.input_fields, checked.output_fields
+        self.notices = tuple(line for line in (checked.notice(),) if line)
         self.parameters = checked.parameters
         self.description = checked.description
         self.required_step = checked.required_step

@@ -42,6 +42,7 @@ class IsolatedPlant(Plant):
         self.input_names = checked.input_names
         self.output_names = checked.output_names
         self.input_fields, self.output_fields = checked.input_fields, checked.output_fields
+        self.notices = tuple(line for line in (checked.notice(),) if line)
         self.parameters = checked.parameters
         # the worker's plant is asked for the same variables (an array by its own name)
         self._variables = ([v.name for v in checked.input_variables],

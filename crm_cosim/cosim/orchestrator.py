@@ -190,6 +190,9 @@ class Orchestrator:
         except BaseException as error:
             self.close(error)
             raise
+        for plant in self.plants:
+            for notice in plant.notices:
+                self._broadcast_event(Event(self.time, "warning", notice, plant.name))
         self._report_termination(None)
 
     def close(self, error: BaseException | None = None) -> None:

@@ -56,6 +56,9 @@ class Plant:
     inputs: np.ndarray
     outputs: np.ndarray
 
+    #: lines worth a warning before the run (e.g. variables the plant does not exchange);
+    #: the orchestrator logs each as a warning event at start
+    notices: tuple[str, ...] = ()
     #: the variables behind :attr:`inputs`/:attr:`outputs` (empty: one float per name)
     input_fields: tuple[SignalField, ...] = ()
     output_fields: tuple[SignalField, ...] = ()

@@ -62,8 +62,9 @@ def plant_io(scenario: Scenario) -> dict[str, tuple[list[str], list[str]]]:
     io: dict[str, tuple[list[str], list[str]]] = {}
     for spec in scenario.plants:
         found = info[spec.name]
-        io[spec.name] = (list(spec.inputs or found.default_inputs),
-                         list(spec.outputs or found.default_outputs))
+        given = {**spec.parameters, **spec.start_values}
+        io[spec.name] = (found.columns(spec.inputs or found.default_inputs, given),
+                         found.columns(spec.outputs or found.default_outputs, given))
     return io
 
 

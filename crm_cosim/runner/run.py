@@ -202,6 +202,9 @@ def _run_scenario(scenario: Scenario, log_path: str | Path | None, record: bool,
     status = "completed"
     try:
         plants = build_plants(scenario, info, run.image_dirs)
+        for plant in plants:
+            for notice in plant.notices:  # also logged as warning events at start
+                print(f"crm-cosim: warning: {notice}", file=sys.stderr)
         run.plant_io = {plant.name: (list(plant.input_names), list(plant.output_names))
                         for plant in plants}
         orchestrator = Orchestrator(plants, scenario.step_size,

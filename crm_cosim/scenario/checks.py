@@ -5,6 +5,7 @@ sizes) and against the FMUs a scenario names (files, binaries, variables), using
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -200,6 +201,24 @@ class PlantFileInfo:
         """The outputs a plant exchanges when the scenario names none."""
         return self.variables.get("output", [])
 
+    def columns(self, names: Sequence[str], parameters: Mapping[str, Any] | None = None
+                ) -> list[str]:
+        """The plant's columns for variables ``names``: an array variable's elements as
+        ``name[i,j]`` (its shape as ``parameters`` may set it), a scalar as itself."""
+        from crm_cosim.cosim.fmi_values import element_names
+
+        if self.model_variables is None:
+            return list(names)
+        by_reference = {self.model_variables[key].valueReference: value
+                        for key, value in (parameters or {}).items()
+                        if key in self.model_variables}
+        columns: list[str] = []
+        for name in names:
+            variable = self.model_variables.get(name)
+            columns.extend(element_names(name, fmi.shape_of(variable, by_reference))
+                           if variable is not None else [name])
+        return columns
+
 
 def _replay_columns(scenario: Scenario, index: int, plant: PlantSpec) -> PlantFileInfo:
     """Variables of a replay plant from its CSV header (the data are read by the plant)."""
@@ -346,7 +365,9 @@ def check_plant_variables(scenario: Scenario) -> dict[str, PlantFileInfo]:
                 raise _fail(scenario, f"plants[{index}].images.parameter",
                             f"{name!r} is {what} of {plant.source}; images need the FMU's "
                             "string parameter that names the directory it writes them to")
-        io_names[plant.name] = (list(plant.inputs or inputs), list(plant.outputs or outputs))
+        given = {**plant.parameters, **plant.start_values}
+        io_names[plant.name] = (found.columns(plant.inputs or inputs, given),
+                                found.columns(plant.outputs or outputs, given))
 
     def resolve(name: str, key: str, which: int) -> tuple[str, int]:
         try:

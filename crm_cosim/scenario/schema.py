@@ -121,6 +121,9 @@ SumSpec.model_rebuild()
 from crm_cosim.cosim.settings import FMUSettings  # noqa: E402 (kept in the plants' section)
 
 Scalar = float | int | bool | str
+#: a parameter's or start value's value: a scalar, or a list (nested for more dimensions)
+#: for an FMI 3 array variable
+Value = Scalar | list[Any]
 
 #: the keys of an FMU plant only (a replayed log refuses them)
 _FMU_KEYS = ("fmi_version", *FMUSettings.model_fields, "parameters", "start_values", "images")
@@ -201,15 +204,19 @@ class PlantSpec(FMUSettings):
         "plants.lorenz.fmi_version=3.0 gives is read the same); for a file it must match the "
         "FMU."))
     inputs: list[str] | None = Field(None, description=(
-        "Variables to drive (default: every input of the FMU)."))
+        "Variables to drive (default: every input of the FMU whose values are numbers: "
+        "Real, Integer, Boolean, Enumeration and FMI 3's Float32, Int8..UInt64, scalars "
+        "and arrays; an array's elements are then named name[1], name[2], ...)."))
     outputs: list[str] | None = Field(None, description=(
-        "Variables to read (default: every output of the FMU)."))
-    parameters: dict[str, Scalar] = Field({}, description=(
+        "Variables to read (default: every output of the FMU whose values are numbers, as "
+        "for inputs)."))
+    parameters: dict[str, Value] = Field({}, description=(
         "Name -> value, set before initialisation; each must be settable in the "
-        "modelDescription (the Lorenz FMU: sigma rho beta x0 y0 z0 rk4_step)."))
-    start_values: dict[str, Scalar] = Field({}, description=(
+        "modelDescription (the Lorenz FMU: sigma rho beta x0 y0 z0 rk4_step); a list for an "
+        "array, hexadecimal digits for a Binary."))
+    start_values: dict[str, Value] = Field({}, description=(
         "Name -> start value, set before initialisation; each must be settable in the "
-        "modelDescription."))
+        "modelDescription; an input's start value holds until something drives it."))
     isolation: Literal["none", "process"] | None = Field(None, description=(
         FMUSettings.model_fields["isolation"].description + ' Default: "process" for an FMU '
         'file and the plate, "none" for the Lorenz FMU (its step takes microseconds; a '

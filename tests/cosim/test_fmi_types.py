@@ -1,0 +1,190 @@
+"""Every FMI variable type a plant exchanges, against FMPy, on our own test FMUs
+(tests/cosim/data/types2.c, types3.c): FMI 2 and 3, Co-Simulation and Model Exchange,
+in-process and isolated.
+
+FMPy's ``simulate_fmu`` drives the same FMU with the same piecewise-constant inputs and the
+outputs must agree at FMPy's own ``validate_result`` tolerance (no outlier).  The test FMUs
+refuse a discrete input set in Model Exchange's continuous-time mode (as FMI requires and
+the Reference FMU Feedthrough does), so a Model Exchange run here also checks that discrete
+inputs are set in event mode.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import jsonschema
+import numpy as np
+import pytest
+from fmpy import simulate_fmu
+from fmpy.util import validate_result
+from mcap.reader import make_reader
+
+from crm_cosim.cosim.fmu_plant import open_fmu_plant
+from crm_cosim.cosim.orchestrator import Orchestrator
+from crm_cosim.errors import FMUError, PlantError
+from crm_cosim.recording import MCAPRecorder, read_log
+from tests.cosim.types import build_types_fmu
+
+STEP, STOP, CHANGE = 0.1, 1.0, 0.5
+
+#: per FMI version: each scalar numeric input, its NumPy type for FMPy, its value from CHANGE
+SCALARS = {
+    "2.0": [("real_in", np.float64, 1.5), ("real_discrete_in", np.float64, 2.5),
+            ("integer_in", np.int32, -7), ("boolean_in", np.bool_, True),
+            ("enum_in", np.int32, 3)],
+    "3.0": [("f64_in", np.float64, 1.5), ("f64_discrete_in", np.float64, 2.5),
+            ("f32_in", np.float32, 3.5), ("int8_in", np.int8, -4), ("uint8_in", np.uint8, 5),
+            ("int16_in", np.int16, -6), ("uint16_in", np.uint16, 7),
+            ("int32_in", np.int32, -8), ("uint32_in", np.uint32, 9),
+            ("int64_in", np.int64, -10), ("uint64_in", np.uint64, 11),
+            ("bool_in", np.bool_, True), ("enum_in", np.int64, 2)],
+}
+
+
+@pytest.fixture(scope="module")
+def types_fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    folder = tmp_path_factory.mktemp("types")
+    return {version: build_types_fmu(folder, version) for version in SCALARS}
+
+
+def _fmpy_reference(fmu: Path, version: str, kind: str) -> np.ndarray:
+    scalars = SCALARS[version]
+    dtype = [("time", np.float64)] + [(name, numpy) for name, numpy, _ in scalars]
+    before = tuple(1 if name == "enum_in" else 0 for name, _, _ in scalars)  # the starts
+    after = tuple(value for _, _, value in scalars)
+    table = np.array([(0.0, *before), (CHANGE, *before), (CHANGE, *after), (STOP, *after)],
+                     dtype=dtype)
+    outputs = [name.replace("_in", "_out") for name, _, _ in scalars] + ["x"]
+    return simulate_fmu(str(fmu), fmi_type="CoSimulation" if kind == "cs" else
+                        "ModelExchange", stop_time=STOP, output_interval=STEP, input=table,
+                        output=outputs)
+
+
+def _our_run(fmu: Path, version: str, kind: str, isolation: str) -> np.ndarray:
+    scalars = SCALARS[version]
+    plant = open_fmu_plant(fmu, kind=kind, isolation=isolation,
+                           inputs=[name for name, _, _ in scalars])
+    outputs = list(plant.output_names)
+    rows = []
+    try:
+        plant.initialize(0.0)
+        rows.append((0.0, *plant.outputs))
+        for k in range(round(STOP / STEP)):
+            t = k * STEP
+            if t >= CHANGE - 1e-9:
+                plant.inputs[:] = [value for _, _, value in scalars]
+            plant.step(t, STEP)
+            rows.append((t + STEP, *plant.outputs))
+    finally:
+        plant.terminate()
+    return np.array(rows, dtype=[("time", np.float64)] + [(n, np.float64) for n in outputs])
+
+
+@pytest.mark.parametrize("isolation", ["none", "process"])
+@pytest.mark.parametrize("kind", ["cs", "me"])
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+def test_every_numeric_type_runs_as_fmpy_runs_it(types_fmus, version, kind, isolation):
+    ours = _our_run(types_fmus[version], version, kind, isolation)
+    reference = _fmpy_reference(types_fmus[version], version, kind)
+    assert validate_result(ours, reference) == 0
+    final = {name: ours[name][-1] for name in ours.dtype.names}
+    for name, _, value in SCALARS[version]:  # the values themselves, with their types
+        assert final[name.replace("_in", "_out")] == float(value), name
+    assert final["x"] == pytest.approx(1.5 * (STOP - CHANGE), rel=1e-6)
+
+
+def test_arrays_travel_as_their_elements_with_their_start_values(types_fmus):
+    plant = open_fmu_plant(types_fmus["3.0"], inputs=["array_in"], outputs=["array_out"])
+    assert plant.input_names == ("array_in[1]", "array_in[2]", "array_in[3]")
+    assert [(f.name, f.shape) for f in plant.output_fields] == [("array_out", (3,))]
+    plant.initialize(0.0)
+    try:
+        assert plant.inputs.tolist() == [1.0, 2.0, 3.0]  # the model description's start
+        assert plant.outputs.tolist() == [2.0, 4.0, 6.0]
+        plant.inputs[:] = [-1.0, 0.5, 10.0]
+        plant.step(0.0, STEP)
+        assert plant.outputs.tolist() == [-2.0, 1.0, 20.0]
+    finally:
+        plant.terminate()
+    given = open_fmu_plant(types_fmus["3.0"], inputs=["array_in"], outputs=["array_out"],
+                           parameters={"array_in": [4, 5, 6]})
+    given.initialize(0.0)
+    try:
+        given.step(0.0, STEP)  # nothing drives it: the start value holds
+        assert given.outputs.tolist() == [8.0, 10.0, 12.0]
+    finally:
+        given.terminate()
+
+
+@pytest.mark.parametrize("isolation", ["none", "process"])
+def test_floats_become_integers_and_booleans_by_rounding_and_clipping(types_fmus, isolation):
+    names = ["int8_in", "uint8_in", "uint64_in", "bool_in", "enum_in"]
+    plant = open_fmu_plant(types_fmus["3.0"], inputs=names,
+                           outputs=[n.replace("_in", "_out") for n in names],
+                           isolation=isolation)
+    plant.initialize(0.0)
+    try:
+        plant.inputs[:] = [300.0, -3.4, 2.6, 0.4, 2.5]
+        plant.step(0.0, STEP)
+        assert plant.outputs.tolist() == [127.0, 0.0, 3.0, 0.0, 2.0]  # 2.5: to even
+        plant.inputs[:] = [-300.0, 255.6, 1e30, -0.7, 3.0]
+        plant.step(STEP, STEP)
+        assert plant.outputs.tolist() == [-128.0, 255.0, float(2**64 - 2**11), 1.0, 3.0]
+        plant.inputs[0] = np.nan
+        with pytest.raises(PlantError,
+                           match=r"^plant 'Types': input 'int8_in' \(Int8\) cannot be set to nan$"):
+            plant.step(2 * STEP, STEP)
+    finally:
+        plant.terminate()
+
+
+def test_strings_are_named_as_not_exchanged_and_refused_when_asked_for(types_fmus):
+    plant = open_fmu_plant(types_fmus["3.0"], name="types", parameters={"label": "lab"})
+    assert plant.notices == ("plant 'types': not exchanged (their values are not numbers, or "
+                             "they are clocked): string_in (String), string_out (String)",)
+    assert "string_out" not in plant.output_names
+    with pytest.raises(FMUError) as refused:
+        open_fmu_plant(types_fmus["3.0"], outputs=["string_out"])
+    assert refused.value.one_line() == (
+        "FMU types3.fmu: output 'string_out' is a String variable; only numbers (Real, "
+        "Integer, Boolean and Enumeration variables) can be inputs and outputs; a String can "
+        "be given a start value as a parameter")
+    with pytest.raises(FMUError, match=r"'label' is a scalar String variable; \['a'\] is a list"):
+        open_fmu_plant(types_fmus["3.0"], parameters={"label": ["a"]})
+    with pytest.raises(FMUError, match=r"'array_in' has 3 values; 2 given"):
+        open_fmu_plant(types_fmus["3.0"], parameters={"array_in": [1, 2]})
+
+
+def test_the_log_records_each_type_as_itself(types_fmus, tmp_path):
+    plant = open_fmu_plant(types_fmus["3.0"], name="types", kind="me",
+                           parameters={"bool_in": True, "int16_in": -3})
+    log = tmp_path / "types.mcap"
+    orchestrator = Orchestrator([plant], STEP, observers=[MCAPRecorder(log)])
+    orchestrator.start()
+    orchestrator.run_phase("run", STOP)
+    orchestrator.close()
+    with open(log, "rb") as stream:
+        messages = [(json.loads(schema.data), json.loads(message.data)) for schema, _, message
+                    in make_reader(stream).iter_messages(topics=["/plant/types"])]
+    assert len(messages) == round(STOP / STEP)  # one per step (none at t = 0)
+    schema, first = messages[0]
+    for _, message in messages:
+        jsonschema.validate(message, schema)
+    outputs = first["outputs"]
+    assert outputs["bool_out"] is True and outputs["int16_out"] == -3
+    assert isinstance(outputs["int16_out"], int) and isinstance(outputs["f64_out"], float)
+    assert outputs["array_out"] == [2.0, 4.0, 6.0]
+    assert "string_out" not in outputs
+    warnings = [m for _, m in _events(log) if m["level"] == 3]  # foxglove.Log WARNING
+    assert any("string_in (String)" in w["message"] for w in warnings)
+    series = read_log(log).plants["types"]
+    assert series.output("array_out[3]").tolist() == [6.0] * len(messages)
+    assert series.output("bool_out").tolist() == [1.0] * len(messages)
+
+
+def _events(log: Path) -> list[tuple[float, dict]]:
+    with open(log, "rb") as stream:
+        return [(message.log_time / 1e9, json.loads(message.data)) for _, _, message
+                in make_reader(stream).iter_messages(topics=["/events"])]
