@@ -154,8 +154,8 @@ def build_plants(scenario: Scenario, info: dict[str, PlantFileInfo],
             plants.append(ReplayPlant(found.path, name=spec.name, outputs=outputs,
                                       inputs=inputs, time_column=spec.time_column))
             continue
-        plants.append(open_fmu_plant(
-            found.path, name=spec.name, inputs=inputs, outputs=outputs,
+        plants.append(open_fmu_plant(  # no names: its defaults (and what they leave out)
+            found.path, name=spec.name, inputs=spec.inputs, outputs=spec.outputs,
             parameters={**spec.parameters, **spec.start_values, **images}, settings=spec))
     return plants
 

@@ -1,0 +1,102 @@
+"""FMI variable types through ``crm-cosim run`` (issue 25): Integer, Boolean and array
+variables in connections and as a model's features, the warning line for what a plant
+leaves out, a typed log that ``replay`` reads, and one line for a String named where
+only numbers go."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+
+from tests.cosim.types import build_types_fmu
+from tests.e2e.conftest import check_log, cli, no_traceback
+
+_SCENARIO = '''
+name = "types"
+step_size = 0.01
+connections = [["a.int16_out", "b.f64_in"], ["a.array_out[2]", "b.int8_in"],
+               ["a.bool_out", "b.bool_in"]]
+
+[[plants]]
+name = "a"
+fmu = "{fmu}"
+kind = "{kind}"
+isolation = "{isolation}"
+start_values = {{ int16_in = -3, bool_in = true, array_in = [1.0, 2.0, 3.0] }}
+
+[[plants]]
+name = "b"
+fmu = "{fmu}"
+kind = "{kind}"
+isolation = "none"
+inputs = ["f64_in", "int8_in", "bool_in"]
+outputs = ["f64_out", "int8_out", "bool_out", "x"]
+
+[[phases]]
+name = "train"
+duration = 2.0
+inputs = ["a.f64_in"]
+excitation = {{ type = "schroeder", period = 0.5, n_harmonics = 4, amplitude = 1.0 }}
+
+[model]
+type = "dmdc"
+features = ["a.x", "a.array_out[1]"]
+inputs = ["a.f64_in"]
+fit = ["train"]
+'''
+
+
+@pytest.mark.parametrize(("kind", "isolation"), [("cs", "process"), ("me", "none")])
+def test_typed_variables_connect_feed_a_model_and_are_logged_as_themselves(
+        tmp_path: Path, kind: str, isolation: str) -> None:
+    fmu = build_types_fmu(tmp_path, "3.0")
+    scenario = tmp_path / "types.toml"
+    scenario.write_text(_SCENARIO.format(fmu=fmu.name, kind=kind, isolation=isolation))
+    log = tmp_path / "types.mcap"
+    result = cli("run", scenario, "--output", log, cwd=tmp_path)
+    no_traceback(result.stdout, result.stderr)
+    assert result.returncode == 0, result.stderr
+    assert ("crm-cosim: warning: plant 'a': not exchanged (their values are not numbers, or "
+            "they are clocked): string_in (String), string_out (String)") in result.stderr
+    check_log(log, "completed")
+    with open(log, "rb") as stream:
+        last = {channel.topic: json.loads(message.data) for _, channel, message
+                in make_reader(stream).iter_messages(topics=["/plant/a", "/plant/b"])}
+    a, b = last["/plant/a"], last["/plant/b"]
+    assert a["outputs"]["int16_out"] == -3 and a["outputs"]["bool_out"] is True
+    assert a["outputs"]["array_out"] == [2.0, 4.0, 6.0]
+    assert b["inputs"] == {"f64_in": -3.0, "int8_in": 4, "bool_in": True}
+    assert b["outputs"]["int8_out"] == 4 and b["outputs"]["f64_out"] == -3.0
+    assert b["outputs"]["x"] == pytest.approx(-3.0 * 2.0, rel=1e-6)
+    replayed = cli("replay", log, cwd=tmp_path)
+    no_traceback(replayed.stdout, replayed.stderr)
+    assert replayed.returncode == 0, replayed.stderr
+
+
+def test_a_string_where_numbers_go_is_one_line(tmp_path: Path) -> None:
+    fmu = build_types_fmu(tmp_path, "2.0")
+    scenario = tmp_path / "strings.toml"
+    scenario.write_text(f'''
+name = "strings"
+step_size = 0.1
+
+[[plants]]
+name = "p"
+fmu = "{fmu.name}"
+outputs = ["string_out"]
+
+[[phases]]
+name = "run"
+duration = 1.0
+''')
+    result = cli("run", scenario, cwd=tmp_path)
+    no_traceback(result.stdout, result.stderr)
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines()[-1] == (
+        f"crm-cosim: error: {scenario}: plants[0].outputs: output 'string_out' of "
+        "types2.fmu is a String variable; only numbers (Real, Integer, Boolean and "
+        "Enumeration variables) can be inputs and outputs; a String can be given a start "
+        "value as a parameter")
