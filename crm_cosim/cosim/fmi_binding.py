@@ -456,7 +456,11 @@ class FMI2Binding(FMIBinding):
 
     def _fmi2_terminated_at(self, t: float) -> float | None:
         """After a discarded step from ``t``: when ``fmi2Terminated``, the last successful
-        time (else ``t``); else ``None`` (the discard stays an error)."""
+        time (else ``t``); else ``None`` (the discard stays an error).  A discard whose
+        last log message is an error or fatal one stays an error too: the FMU failed
+        (PythonFMU, for one, reports every refused step as terminated)."""
+        if (self.log.last_status or 0) >= _ERROR:
+            return None
         with contextlib.suppress(Exception):  # an FMU that cannot say did not terminate
             if self.fmu.getBooleanStatus(_FMI2_TERMINATED):
                 with contextlib.suppress(Exception):

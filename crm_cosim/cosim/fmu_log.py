@@ -16,9 +16,12 @@ class LogCollector:
 
     def __init__(self) -> None:
         self.messages: list[str] = []
+        #: the status of the last message (``None`` before any)
+        self.last_status: int | None = None
 
     def add(self, status: int, category: bytes | None, message: bytes | None) -> None:
         """Keep one message (the last 20 are kept)."""
+        self.last_status = status
         text = message.decode("utf-8", "replace") if message else ""
         label = category.decode("utf-8", "replace") if category else ""
         self.messages.append(f"[{STATUS.get(status, status)}{'/' + label if label else ''}]"

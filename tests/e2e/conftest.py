@@ -105,12 +105,14 @@ _CRASHY = '''
     import os
 
     from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+    from pythonfmu.enums import Fmi2Status
 
 
     class Crashy(Fmi2Slave):
         """x' = -x + u, y = sin 7t + 0.3 x, z = x cos 3t; from t >= fail_at, mode 1 raises,
-        2 returns False (discard), 3 makes y NaN, 4 makes every output 1e200, 5 aborts the
-        process (SIGABRT)."""
+        2 logs an error and returns False (discard: a refused step), 3 makes y NaN, 4 makes
+        every output 1e200, 5 aborts the process (SIGABRT), 6 returns False without a word
+        (PythonFMU then reports fmi2Terminated: the FMI 2 way to ask for the end)."""
 
         def __init__(self, **kwargs):
             super().__init__(**kwargs)
@@ -131,6 +133,9 @@ _CRASHY = '''
             if failing and self.mode == 1:
                 raise RuntimeError(f"the model broke at t={t}")
             if failing and self.mode == 2:
+                self.log(f"the step to t={t} is refused", status=Fmi2Status.error)
+                return False
+            if failing and self.mode == 6:
                 return False
             if failing and self.mode == 5:
                 os.abort()

@@ -28,9 +28,24 @@ MID_RUN = {
     "raises in training": (1, 0.5, ["plant 'lag': fmi2DoStep returned fatal at t=0.49"]),
     "raises in control": (1, 3.5, ["plant 'lag': fmi2DoStep returned fatal at t=3.49"]),
     "refuses a step in control": (2, 3.5, ["plant 'lag': fmi2DoStep returned discard at "
-                                           "t=3.49"]),
+                                           "t=3.49", "the step to t=3.5 is refused"]),
     "NaN in training": (3, 0.5, ["plant 'lag': output 'y' is nan at t=0.5"]),
 }
+
+
+def test_a_silent_discard_is_the_fmus_request_to_end_the_run(crashy_dir: Path,
+                                                            tmp_path: Path) -> None:
+    """A discarded step with fmi2Terminated true and no error message is how an FMI 2
+    Co-Simulation FMU asks for the end (PythonFMU reports every refused step so): the run
+    completes there, as FMPy's simulate_fmu stops there."""
+    log = tmp_path / "ended.mcap"
+    result = cli("run", "crashy.toml", "--quiet", "--output", log,
+                 *sets("plants.lag.parameters.mode=6", "plants.lag.parameters.fail_at=3.5"),
+                 cwd=crashy_dir)
+    no_traceback(result.stdout, result.stderr)
+    assert result.returncode == 0, result.stderr
+    assert "plant 'lag' at t = 3.49 s: the FMU requested termination" in result.stdout
+    check_log(log, "completed")
 
 
 @pytest.mark.parametrize("case", list(MID_RUN))
