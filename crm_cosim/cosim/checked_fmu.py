@@ -80,11 +80,19 @@ class CheckedFMU:
             if getattr(variable, "dimensions", None) and isinstance(value, list) \
                     and len(value) != size:
                 raise FMUError(f"{label}: {key!r} has {size} values; {len(value)} given")
-        #: each exchanged variable with its shape (``()``: a scalar)
+        version = self.fmi_version
+        #: each exchanged variable whose values are numbers, with its shape (``()``: a
+        #: scalar); the plant's ``inputs``/``outputs`` arrays hold their values
         self.inputs_with_shapes = [(v, fmi.shape_of(v, by_reference))
-                                   for v in self.input_variables]
+                                   for v in self.input_variables if fmi.is_number(v, version)]
         self.outputs_with_shapes = [(v, fmi.shape_of(v, by_reference))
-                                    for v in self.output_variables]
+                                    for v in self.output_variables
+                                    if fmi.is_number(v, version)]
+        #: the String and Binary variables: the plant's ``text_inputs``/``text_outputs``
+        self.text_inputs = [(v.name, v.valueReference, v.type) for v in self.input_variables
+                            if not fmi.is_number(v, version)]
+        self.text_outputs = [(v.name, v.valueReference, v.type)
+                             for v in self.output_variables if not fmi.is_number(v, version)]
         self.input_names = _element_names(self.inputs_with_shapes)
         self.output_names = _element_names(self.outputs_with_shapes)
         types = self.binding_class.TYPES
@@ -93,6 +101,10 @@ class CheckedFMU:
                                   for v, shape in self.inputs_with_shapes)
         self.output_fields = tuple(SignalField(v.name, types[v.type].number, shape)
                                    for v, shape in self.outputs_with_shapes)
+        self.text_input_fields = tuple(SignalField(n, kind.lower())
+                                       for n, _, kind in self.text_inputs)
+        self.text_output_fields = tuple(SignalField(n, kind.lower())
+                                        for n, _, kind in self.text_outputs)
         #: inputs and outputs the defaults leave out (their values are not numbers)
         self.not_exchanged = [] if inputs is not None and outputs is not None else \
             [item for item in fmi.not_exchanged(md.modelVariables, self.fmi_version)
@@ -152,12 +164,28 @@ class CheckedFMU:
                 starts.extend(float(x) for x in values)
         return starts
 
+    def text_input_starts(self) -> list[Any]:
+        """The String and Binary inputs' start values (``str``/``bytes``): the plant's
+        ``parameters`` where they name one, else the model description's."""
+        starts: list[Any] = []
+        for name, _, kind in self.text_inputs:
+            given = self.start_values.get(name)
+            if given is not None:
+                starts.append(given[2])
+                continue
+            start = self.variables[name].start
+            if kind == "String":
+                starts.append("" if start is None else str(start))
+            else:
+                starts.append(bytes.fromhex(str(start or "").removeprefix("0x")))
+        return starts
+
     def notice(self) -> str | None:
         """The line that says which inputs and outputs the defaults left out, or ``None``."""
         if not self.not_exchanged:
             return None
-        return (f"plant {self.name!r}: not exchanged (their values are not numbers, or they "
-                f"are clocked): {', '.join(self.not_exchanged)}")
+        return (f"plant {self.name!r}: not exchanged (clocked, or of a type a plant does "
+                f"not exchange): {', '.join(self.not_exchanged)}")
 
 
 def _element_names(variables: Sequence[tuple[Any, tuple[int, ...]]]) -> tuple[str, ...]:

@@ -60,17 +60,30 @@ def settable_names(variables: Any) -> list[str]:
     return [v.name for v in variables if is_settable(v)]
 
 
+#: types whose values are not numbers, exchanged as Python objects (FMI 2.0 / FMI 3.0)
+TEXT_TYPES = {"2": ("String",), "3": ("String", "Binary")}
+
+
+def is_number(variable: Any, fmi_version: str) -> bool:
+    """Whether ``variable``'s values are numbers (they travel in a plant's float arrays;
+    else, for a String or Binary, in its ``text_inputs``/``text_outputs``)."""
+    return variable.type in NUMERIC_TYPES[fmi_version[:1]]
+
+
 def type_problem(variable: Any, fmi_version: str) -> str | None:
-    """Why ``variable``'s values cannot travel through a plant's arrays, or ``None``:
-    they must be numbers (:data:`NUMERIC_TYPES`) and not clocked."""
+    """Why ``variable`` cannot be exchanged with a plant, or ``None``: it must be a number
+    (:data:`NUMERIC_TYPES`, scalar or array) or a scalar String or Binary
+    (:data:`TEXT_TYPES`), and not clocked."""
     if variable.type == "Clock":
         return "is a Clock; clocks and clocked variables are not exchanged"
     if getattr(variable, "clocks", None):
         return "is clocked; clocks and clocked variables are not exchanged"
-    if variable.type not in NUMERIC_TYPES[fmi_version[:1]]:
-        return (f"is a {variable.type} variable; only numbers (Real, Integer, Boolean and "
-                f"Enumeration variables) can be inputs and outputs; a {variable.type} can be "
-                "given a start value as a parameter")
+    if variable.type in TEXT_TYPES[fmi_version[:1]]:
+        if getattr(variable, "dimensions", None):
+            return f"is an array of {variable.type}; only scalar {variable.type}s are exchanged"
+        return None
+    if not is_number(variable, fmi_version):
+        return f"is a {variable.type} variable, which is not exchanged"
     return None
 
 
@@ -88,13 +101,14 @@ def io_problem(variable: Any, what: str, fmi_version: str) -> str | None:
 
 def default_io(variables: Any, what: str, fmi_version: str) -> list[Any]:
     """The variables a plant exchanges when the scenario names none: every variable of
-    causality ``what`` whose values are numbers (scalars and arrays)."""
+    causality ``what`` that :func:`type_problem` lets through (numbers, scalars and
+    arrays, and scalar Strings and Binaries)."""
     return [v for v in variables if v.causality == what
             and type_problem(v, fmi_version) is None]
 
 
 def not_exchanged(variables: Any, fmi_version: str) -> list[str]:
-    """The inputs and outputs :func:`default_io` leaves out, each as ``"name (why)"``."""
+    """The inputs and outputs :func:`default_io` leaves out, each as ``"name (type)"``."""
     return [f"{v.name} ({v.type}{', clocked' if getattr(v, 'clocks', None) else ''})"
             for v in variables if v.causality in ("input", "output")
             and type_problem(v, fmi_version) is not None]

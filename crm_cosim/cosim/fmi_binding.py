@@ -24,7 +24,13 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, ClassVar
 
-from crm_cosim.cosim.fmi_values import LayoutEntry, SignalLayout, ValueBlock, ValueType
+from crm_cosim.cosim.fmi_values import (
+    LayoutEntry,
+    SignalLayout,
+    TextLayout,
+    ValueBlock,
+    ValueType,
+)
 from crm_cosim.cosim.fmu_log import (
     STATUS,
     LogCollector,
@@ -215,6 +221,26 @@ class FMIBinding:
                                block.buffer, *block.tail)
         if status > 1:
             raise self.fail(block.type.getter, status, t)
+
+    def read_texts(self, layout: TextLayout, t: float) -> None:
+        """Fill ``layout``'s values (String: ``str``, Binary: ``bytes``) from the FMU."""
+        for kind, (references, positions) in layout.groups.items():
+            values = self.guard(f"fmi{self.description.fmiVersion[0]}Get{kind}", t,
+                                getattr(self.fmu, f"get{kind}"), references)
+            for position, value in zip(positions, values, strict=True):
+                if isinstance(value, bytes) and kind == "String":
+                    value = value.decode("utf-8", "replace")
+                layout.values[position] = value if value is not None else \
+                    ("" if kind == "String" else b"")
+
+    def write_texts(self, layout: TextLayout, t: float) -> None:
+        """Set the FMU's String and Binary variables of ``layout`` to its values."""
+        for kind, (references, positions) in layout.groups.items():
+            values = [layout.values[p] for p in positions]
+            values = [str(v) for v in values] if kind == "String" else \
+                [bytes(v) for v in values]
+            self.guard(f"fmi{self.description.fmiVersion[0]}Set{kind}", t,
+                       getattr(self.fmu, f"set{kind}"), references, values)
 
     def write_all(self, layout: SignalLayout, t: float,
                   blocks: Sequence[ValueBlock] | None = None) -> None:

@@ -194,3 +194,28 @@ def _packer(block: ValueBlock, names: Sequence[str]) -> Any:
         else:
             block.values[:] = np.clip(rounded, low, high)
     return pack_integer
+
+
+#: FMI types whose values are not numbers: they travel as Python objects (``str`` for a
+#: String, ``bytes`` for an FMI 3 Binary) in a plant's ``text_inputs``/``text_outputs``
+TEXT_TYPES = ("String", "Binary")
+
+
+class TextLayout:
+    """A plant's String and Binary variables (scalars): :attr:`values` is a list, one
+    Python object per variable (``str`` or ``bytes``), in the order of ``entries``
+    (``(name, value reference, FMI type)``); the binding reads and writes each type's
+    value references in one call."""
+
+    def __init__(self, entries: Sequence[tuple[str, int, str]]) -> None:
+        self.entries = tuple(entries)
+        self.names = tuple(name for name, _, _ in self.entries)
+        self.values: list[Any] = ["" if kind == "String" else b""
+                                  for _, _, kind in self.entries]
+        #: per type: its value references and their positions in :attr:`values`
+        self.groups = {kind: ([r for _, r, k in self.entries if k == kind],
+                              [i for i, (_, _, k) in enumerate(self.entries) if k == kind])
+                       for kind in TEXT_TYPES if any(k == kind for _, _, k in self.entries)}
+
+    def __len__(self) -> int:
+        return len(self.entries)

@@ -32,6 +32,7 @@ import numpy as np
 from crm_cosim.cosim import fmi
 from crm_cosim.cosim.checked_fmu import CheckedFMU, kind_offer_line
 from crm_cosim.cosim.extraction import extraction_folder, release
+from crm_cosim.cosim.fmi_values import TextLayout
 from crm_cosim.cosim.integrators import ContinuousStates, Integrator
 from crm_cosim.cosim.isolated_plant import IsolatedPlant
 from crm_cosim.cosim.plant import FMU_TERMINATION, Plant, PlantTerminated
@@ -109,6 +110,14 @@ class FMUPlant(Plant):
         self.inputs = self._input_layout.values
         self.outputs = self._output_layout.values
         self.inputs[:] = checked.input_starts()
+        self._text_input_layout = TextLayout(checked.text_inputs)
+        self._text_output_layout = TextLayout(checked.text_outputs)
+        self.text_input_fields = checked.text_input_fields
+        self.text_output_fields = checked.text_output_fields
+        self.text_inputs = self._text_input_layout.values
+        self.text_inputs[:] = checked.text_input_starts()
+        self.text_outputs = self._text_output_layout.values
+        self._texts_written: list[Any] | None = None
         self._n_in, self._n_out = len(self.inputs), len(self.outputs)
         self._unzip_dir: str | None = None
         #: where :meth:`initialize` extracts the FMU (``None``: a fresh temporary folder)
@@ -157,6 +166,7 @@ class FMUPlant(Plant):
             binding.set_start_value(key, setter, reference, value, t_start)
         if self._n_in:  # every input, discrete ones too: allowed before initialisation
             binding.write_all(self._input_layout, t_start)
+        self._write_texts(t_start)
         binding.initialize(t_start)
         self._time = t_start
         self._start(t_start)
@@ -170,6 +180,18 @@ class FMUPlant(Plant):
     def _read_outputs(self, t: float) -> None:
         if self._n_out:
             self.binding.read_all(self._output_layout, t)
+        if self._text_output_layout.entries:
+            self.binding.read_texts(self._text_output_layout, t)
+
+    def _texts_changed(self) -> bool:
+        """Whether :attr:`text_inputs` changed since they were last written."""
+        return bool(self._text_input_layout.entries) and self.text_inputs != self._texts_written
+
+    def _write_texts(self, t: float) -> None:
+        """Set the String and Binary inputs (when they changed since the last time)."""
+        if self._texts_changed():
+            self.binding.write_texts(self._text_input_layout, t)
+            self._texts_written = list(self.text_inputs)
 
     def _not_initialised(self) -> PlantError:
         return PlantError(f"plant {self.name!r} is not initialised (or already terminated)")
@@ -227,7 +249,29 @@ class CoSimulationPlant(FMUPlant):
 
     def _start(self, t_start: float) -> None:
         # the binding's closure shadows the method below: the hot path
-        self.step = self.binding.co_simulation_step(self._input_layout, self._output_layout)
+        step = self.binding.co_simulation_step(self._input_layout, self._output_layout)
+        if self._text_input_layout.entries or self._text_output_layout.entries:
+            step = self._with_texts(step)
+        self.step = step
+
+    def _with_texts(self, step: Any) -> Any:
+        """``step`` with the String and Binary inputs set before it and outputs read
+        after it (also when the FMU ended the run in it)."""
+        write, read = self._write_texts, self._read_texts
+
+        def step_with_texts(t: float, h: float) -> None:
+            write(t)
+            try:
+                step(t, h)
+            except PlantTerminated as stop:
+                read(stop.t)
+                raise
+            read(t + h)
+        return step_with_texts
+
+    def _read_texts(self, t: float) -> None:
+        if self._text_output_layout.entries:
+            self.binding.read_texts(self._text_output_layout, t)
 
     def step(self, t: float, h: float) -> None:
         """One communication step (this method only runs before :meth:`initialize` or
@@ -277,12 +321,13 @@ class ModelExchangePlant(FMUPlant):
         if self._n_in:
             layout = self._input_layout
             self.binding.write_all(layout, t, layout.continuous_blocks)
-            if not np.array_equal(self.inputs, self._held):
-                if layout.discrete_blocks and not np.array_equal(
-                        layout.discrete_values(), self._held_discrete):
+            texts = self._texts_changed()
+            if texts or not np.array_equal(self.inputs, self._held):
+                if texts or (layout.discrete_blocks and not np.array_equal(
+                        layout.discrete_values(), self._held_discrete)):
                     # FMI sets discrete inputs in event mode only: their change is an event
                     self._held_discrete = layout.discrete_values()
-                    self._event_iteration(t, inputs=layout.discrete_blocks)
+                    self._event_iteration(t, inputs=layout.discrete_blocks, texts=texts)
                 # a new input acts exactly from t on (CVODE, for one, integrates past the
                 # output time internally)
                 self._held[:] = self.inputs
@@ -297,14 +342,17 @@ class ModelExchangePlant(FMUPlant):
         self.integrator.restart(t)
 
     def _event_iteration(self, t: float, initial: bool = False,
-                         inputs: Sequence[Any] = ()) -> None:
-        """Event mode: set the ``inputs`` blocks (discrete inputs), iterate the discrete
-        states, then back to continuous-time mode."""
+                         inputs: Sequence[Any] = (), texts: bool = False) -> None:
+        """Event mode: set the ``inputs`` blocks (discrete inputs) and, with ``texts``,
+        the String and Binary inputs, iterate the discrete states, then back to
+        continuous-time mode."""
         binding = self.binding
         if not initial:
             binding.enter_event_mode(t)
         for block in inputs:
             binding.write(block, t)
+        if texts:
+            self._write_texts(t)
         while True:
             needs_update, terminate, values_changed, next_defined, next_time = \
                 binding.update_discrete_states(t)

@@ -15,7 +15,7 @@ from typing import Any
 from crm_cosim.cosim.checked_fmu import CheckedFMU
 from crm_cosim.cosim.extraction import extraction_folder, release
 from crm_cosim.cosim.isolation import WorkerChannel
-from crm_cosim.cosim.plant import Plant
+from crm_cosim.cosim.plant import Plant, PlantTerminated
 from crm_cosim.errors import PlantError
 
 
@@ -55,6 +55,12 @@ class IsolatedPlant(Plant):
                                       self.settings.init_timeout_seconds)
         self.inputs, self.outputs = self._channel.inputs, self._channel.outputs
         self.inputs[:] = checked.input_starts()
+        self.text_input_fields = checked.text_input_fields
+        self.text_output_fields = checked.text_output_fields
+        self.text_inputs: list[Any] = checked.text_input_starts()
+        self.text_outputs: list[Any] = [f.number == "string" and "" or b""
+                                        for f in self.text_output_fields]
+        self._texts_sent: list[Any] | None = None
         self._unzip_dir: str | None = None
         self._initialized = False
 
@@ -80,8 +86,32 @@ class IsolatedPlant(Plant):
                     inputs=self._variables[0], outputs=self._variables[1],
                     parameters=self.parameters, settings=self.settings.in_process())
         self.step = self._channel.step  # shadows the method below: the hot path
+        if self.text_input_fields or self.text_output_fields:
+            self.step = self._step_with_texts  # a round trip each for their values
         self._initialized = True
-        self._channel.start(spec, self.inputs.tolist(), self._unzip_dir, t_start)
+        self._channel.start(spec, self.inputs.tolist(), self._unzip_dir, t_start,
+                            self.text_inputs)
+        self._texts_sent = list(self.text_inputs)
+        self._fetch_texts()
+
+    def _step_with_texts(self, t: float, h: float) -> None:
+        """A step of a plant with String or Binary variables: their inputs sent first
+        when they changed, their outputs fetched after (also when the FMU ended the
+        run)."""
+        channel = self._channel
+        if self.text_inputs and self.text_inputs != self._texts_sent:
+            channel.call("set_text_inputs", list(self.text_inputs), t=t)
+            self._texts_sent = list(self.text_inputs)
+        try:
+            channel.step(t, h)
+        except PlantTerminated:
+            self._fetch_texts()
+            raise
+        self._fetch_texts()
+
+    def _fetch_texts(self) -> None:
+        if self.text_output_fields:
+            self.text_outputs[:] = self._channel.call("text_outputs", t=self._channel.time)
 
     def step(self, t: float, h: float) -> None:
         """One communication step (this method only runs before :meth:`initialize` or

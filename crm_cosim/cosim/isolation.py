@@ -185,10 +185,11 @@ class WorkerChannel:
         return self._pid
 
     def start(self, spec: dict[str, Any], inputs: list[float], extract_to: str | None,
-              t_start: float) -> None:
+              t_start: float, text_inputs: list[Any] | None = None) -> None:
         """Start the worker, have it make the plant from ``spec`` (keyword arguments of
-        :func:`~crm_cosim.cosim.fmu_plant.open_fmu_plant`), set its ``inputs``, extract the
-        FMU into ``extract_to`` and initialise it at ``t_start``."""
+        :func:`~crm_cosim.cosim.fmu_plant.open_fmu_plant`), set its ``inputs`` (and
+        ``text_inputs``), extract the FMU into ``extract_to`` and initialise it at
+        ``t_start``."""
         if self._process is not None:
             raise PlantError(f"{self.label} already has a worker")
         self.time = t_start
@@ -219,8 +220,8 @@ class WorkerChannel:
         self._to_worker, self._from_worker = request_write, reply_read
         self._poller = select.poll()
         self._poller.register(reply_read, select.POLLIN | select.POLLHUP | select.POLLERR)
-        self.call("initialize", spec, inputs, extract_to, t_start, t=t_start,
-                  timeout=self.init_timeout, key="init_timeout")
+        self.call("initialize", spec, inputs, extract_to, t_start, text_inputs or [],
+                  t=t_start, timeout=self.init_timeout, key="init_timeout")
 
     def close(self) -> None:
         """Stop the worker: ask it to terminate its FMU and quit, kill it when it does not

@@ -121,13 +121,19 @@ class Orchestrator:
         self.connections: tuple[tuple[str, str], ...] = tuple(pairs)
         driven: set[tuple[str, int]] = set()
         for source, destination in pairs:
-            src_plant, src_index = self._resolve(source, "output")
-            dst_plant, dst_index = self._resolve(destination, "input")
-            if (dst_plant.name, dst_index) in driven:
+            src_plant, src_values, src_index, src_kind = self._connection_end(source, "output")
+            dst_plant, dst_values, dst_index, dst_kind = self._connection_end(destination,
+                                                                              "input")
+            if (src_kind == "number") != (dst_kind == "number") or (
+                    src_kind != "number" and src_kind != dst_kind):
+                raise UsageError(f"cannot connect {source!r} ({src_kind}) to {destination!r} "
+                                 f"({dst_kind}): a number connects to a number, a string to "
+                                 "a string, a binary to a binary")
+            key = (dst_plant.name, dst_index if dst_kind == "number" else f"text{dst_index}")
+            if key in driven:
                 raise UsageError(f"input {destination!r} is connected twice")
-            driven.add((dst_plant.name, dst_index))
-            self._connections.append((src_plant.outputs, src_index, dst_plant.inputs,
-                                      dst_index))
+            driven.add(key)
+            self._connections.append((src_values, src_index, dst_values, dst_index))
         self._driven = driven
         self.observers: tuple[Observer, ...] = tuple(observers)
         self.time = float(t_start)
@@ -142,6 +148,26 @@ class Orchestrator:
         self.termination: PlantTerminated | None = None
 
     # ---- names ---------------------------------------------------------------------
+
+    def _connection_end(self, name: str, what: str) -> tuple[Plant, Any, int, str]:
+        """A connection's source (``what = "output"``) or destination: its plant, the
+        values it is in (the plant's float array, or its list of String/Binary values),
+        its index there, and ``"number"``, ``"string"`` or ``"binary"``."""
+        try:
+            plant, index = self._resolve(name, what)
+            return plant, plant.outputs if what == "output" else plant.inputs, index, "number"
+        except UsageError as error:
+            texts = {p.name: (tuple(f.name for f in p.text_input_fields),
+                              tuple(f.name for f in p.text_output_fields))
+                     for p in self.plants}
+            try:
+                owner, index = resolve_variable(name, texts, 0 if what == "input" else 1)
+            except ValueError:
+                raise error from None
+            plant = self._by_name[owner]
+            fields = plant.text_output_fields if what == "output" else plant.text_input_fields
+            values = plant.text_outputs if what == "output" else plant.text_inputs
+            return plant, values, index, fields[index].number
 
     def _resolve(self, name: str, what: str) -> tuple[Plant, int]:
         """``"plant.var"`` or a plain ``"var"`` that exactly one plant has → (plant, index)."""
@@ -194,6 +220,18 @@ class Orchestrator:
             for notice in plant.notices:
                 self._broadcast_event(Event(self.time, "warning", notice, plant.name))
         self._report_termination(None)
+
+    def report_state(self, observers: Sequence[Observer] | None = None) -> None:
+        """Hand every plant's current values to ``observers`` (default: the run's) as a
+        sample at the current time (``on_text`` for plants with String or Binary
+        variables, then ``on_step``): e.g. the initial state after :meth:`start`."""
+        for observer in self.observers if observers is None else observers:
+            for plant in self.plants:
+                if plant.text_input_fields or plant.text_output_fields:
+                    observer.on_text(self.time, plant.name, plant.text_inputs,
+                                     plant.text_outputs)
+            for plant in self.plants:
+                observer.on_step(self.time, plant.name, plant.inputs, plant.outputs)
 
     def close(self, error: BaseException | None = None) -> None:
         """End the run: ``on_end(t, error)`` on every observer (once), then terminate the
@@ -352,6 +390,7 @@ class Orchestrator:
         plants = self.plants
         observers = self.observers
         connections = self._connections
+        text_plants = tuple(p for p in plants if p.text_input_fields or p.text_output_fields)
         h = self.step_size
         t_start = self.t_start
         k = self._step_index
@@ -408,6 +447,8 @@ class Orchestrator:
                         raise failure
             self.time = t_next = t_start + k * h
             for observer in observers:
+                for plant in text_plants:
+                    observer.on_text(t_next, plant.name, plant.text_inputs, plant.text_outputs)
                 for plant in plants:
                     observer.on_step(t_next, plant.name, plant.inputs, plant.outputs)
             if ended:

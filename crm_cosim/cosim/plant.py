@@ -63,10 +63,18 @@ class Plant:
     input_fields: tuple[SignalField, ...] = ()
     output_fields: tuple[SignalField, ...] = ()
 
+    #: String and Binary variables (values ``str``/``bytes``): their fields, and their
+    #: values as lists that :meth:`step` writes from and reads into (an FMU plant's)
+    text_input_fields: tuple[SignalField, ...] = ()
+    text_output_fields: tuple[SignalField, ...] = ()
+    text_inputs: list[Any]
+    text_outputs: list[Any]
+
     def info(self) -> PlantInfo:
         """Static description handed to observers."""
         return PlantInfo(self.name, self.input_names, self.output_names, self.description,
-                         self.input_fields, self.output_fields)
+                         self.input_fields, self.output_fields, self.text_input_fields,
+                         self.text_output_fields)
 
     def initialize(self, t_start: float) -> None:
         """Prepare for stepping from ``t_start`` and fill :attr:`outputs` at ``t_start``."""

@@ -37,7 +37,8 @@ class Event:
 @dataclass(frozen=True)
 class SignalField:
     """One variable of a plant's ``inputs`` or ``outputs`` as a log records it: its name,
-    what its values are (``"float"``, ``"integer"``, ``"boolean"``) and its shape (``()``
+    what its values are (``"float"``, ``"integer"``, ``"boolean"``; for a variable of
+    ``text_inputs``/``text_outputs``, ``"string"`` or ``"binary"``) and its shape (``()``
     for a scalar; an array's values are consecutive in the plant's array, row-major)."""
 
     name: str
@@ -54,7 +55,9 @@ class SignalField:
 class PlantInfo:
     """Static description of one plant, given to observers at start.  ``input_fields``
     and ``output_fields`` describe the variables behind ``inputs``/``outputs`` (types and
-    shapes); empty means one float scalar per name."""
+    shapes); empty means one float scalar per name.  ``text_input_fields`` and
+    ``text_output_fields`` name its String and Binary variables, whose values observers
+    get through :meth:`Observer.on_text`."""
 
     name: str
     inputs: tuple[str, ...]
@@ -62,6 +65,9 @@ class PlantInfo:
     description: str = ""
     input_fields: tuple[SignalField, ...] = ()
     output_fields: tuple[SignalField, ...] = ()
+    #: the String and Binary variables (``text_inputs``/``text_outputs`` of the plant)
+    text_input_fields: tuple[SignalField, ...] = ()
+    text_output_fields: tuple[SignalField, ...] = ()
 
     def fields(self, which: str) -> tuple[SignalField, ...]:
         """The fields of ``"inputs"`` or ``"outputs"`` (one float scalar per name when
@@ -133,6 +139,11 @@ class Observer:
     ) -> None:
         """After each communication step of ``plant``: inputs applied over the step that
         ended at ``t`` and the outputs at ``t``."""
+
+    def on_text(self, t: float, plant: str, inputs: list[Any], outputs: list[Any]) -> None:
+        """Before :meth:`on_step` of a plant with String or Binary variables: their values
+        (``str``/``bytes``, in the order of its ``text_input_fields`` and
+        ``text_output_fields``); the lists are the plant's own, copy what you keep."""
 
     def on_record(self, t: float, topic: str, data: dict[str, Any]) -> None:
         """A structured record published by a controller (e.g. an MPC solve)."""

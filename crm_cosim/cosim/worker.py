@@ -60,13 +60,20 @@ class _Served:
         self._next_state = 1
 
     def initialize(self, spec: dict[str, Any], inputs: list[float], extract_to: str | None,
-                   t_start: float) -> None:
+                   t_start: float, text_inputs: list[Any]) -> None:
         from crm_cosim.cosim.fmu_plant import open_fmu_plant
 
         self.plant = open_fmu_plant(**spec)
         self.plant.inputs[:] = inputs
+        self.plant.text_inputs[:] = text_inputs
         self.plant.extract_to = extract_to
         self.plant.initialize(t_start)
+
+    def set_text_inputs(self, values: list[Any]) -> None:
+        self.plant.text_inputs[:] = values  # written at the next step
+
+    def text_outputs(self) -> list[Any]:
+        return list(self.plant.text_outputs)
 
     def get_state(self) -> int:
         number, self._next_state = self._next_state, self._next_state + 1

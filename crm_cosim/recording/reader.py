@@ -8,6 +8,7 @@ as it goes; :attr:`RunLog.truncation` then says in one line where it stopped.
 from __future__ import annotations
 
 import base64
+import contextlib
 import io
 import json
 import struct
@@ -33,7 +34,8 @@ _RECORD_HEADER = struct.Struct("<BQ")
 @dataclass
 class PlantSeries:
     """Every communication step of one plant: ``t`` (T,), ``inputs`` (T, n_u),
-    ``outputs`` (T, n_y), with the variable names in column order."""
+    ``outputs`` (T, n_y), with the variable names in column order; ``texts`` the values of
+    its String variables (``str``) and Binary ones (base64 digits) by name, one per step."""
 
     name: str
     input_names: tuple[str, ...]
@@ -41,6 +43,7 @@ class PlantSeries:
     t: np.ndarray
     inputs: np.ndarray
     outputs: np.ndarray
+    texts: dict[str, list[Any]] = field(default_factory=dict)
 
     def output(self, name: str) -> np.ndarray:
         """One output column by variable name."""
@@ -323,7 +326,14 @@ def read_log(path: str | Path) -> RunLog:
                      dtype=float).reshape(len(messages), len(inputs))
         Y = np.array([[_number(m["outputs"].get(v)) for v in outputs] for m in messages],
                      dtype=float).reshape(len(messages), len(outputs))
-        plants[name] = PlantSeries(name, inputs, outputs, t, U, Y)
+        texts: dict[str, list[Any]] = {}
+        with contextlib.suppress(ValueError, TypeError, KeyError):
+            declared = json.loads(channel.metadata.get("fields", "{}"))
+            for which in ("inputs", "outputs"):
+                for text_name, number, _ in declared.get(which, []):
+                    if number in ("string", "binary"):
+                        texts[text_name] = [m[which].get(text_name) for m in messages]
+        plants[name] = PlantSeries(name, inputs, outputs, t, U, Y, texts)
 
     crm_state = None
     if decoded.get("/crm/state"):

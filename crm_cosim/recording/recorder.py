@@ -78,17 +78,23 @@ class _PlantChannel:
     scalars only (most) pays nothing for the others."""
 
     __slots__ = ("log", "mirror", "steps", "template", "n_values", "input_fields",
-                 "output_fields", "n_inputs", "booleans")
+                 "output_fields", "n_inputs", "booleans", "text_fields", "texts", "plain")
 
-    def __init__(self, topic: _Topic, inputs: Sequence[Any], outputs: Sequence[Any]):
+    def __init__(self, topic: _Topic, inputs: Sequence[Any], outputs: Sequence[Any],
+                 text_inputs: Sequence[Any] = (), text_outputs: Sequence[Any] = ()):
         self.log = topic.log
         self.mirror = topic.mirror
         self.steps = 0
         self.input_fields = tuple(inputs)
         self.output_fields = tuple(outputs)
         self.n_inputs = sum(f.size for f in self.input_fields)
-        fields_in = ",".join(_field_template(f) for f in self.input_fields)
-        fields_out = ",".join(_field_template(f) for f in self.output_fields)
+        #: the String and Binary fields, and their latest values as JSON (see on_text)
+        self.text_fields = (tuple(text_inputs), tuple(text_outputs))
+        self.texts: tuple[list[str], list[str]] = ([], [])
+        fields_in = ",".join([_field_template(f) for f in self.input_fields]
+                             + [f"{schemas.json_key(f.name)}:%s" for f in text_inputs])
+        fields_out = ",".join([_field_template(f) for f in self.output_fields]
+                              + [f"{schemas.json_key(f.name)}:%s" for f in text_outputs])
         self.template = '{"t":%r,"inputs":{' + fields_in + '},"outputs":{' + fields_out + "}}"
         self.n_values = self.n_inputs + sum(f.size for f in self.output_fields)
         positions, start = [], 0
@@ -98,19 +104,34 @@ class _PlantChannel:
             start += f.size
         #: the positions of boolean values (written as ``true``/``false``)
         self.booleans = tuple(positions)
+        #: float values only: the template takes them as they are
+        self.plain = not self.booleans and not text_inputs and not text_outputs
 
     def encode(self, t: float, values: list[Any]) -> bytes:
         """JSON for a step whose values are all finite."""
         for i in self.booleans:
             values[i] = "true" if values[i] else "false"
+        if self.text_fields[0] or self.text_fields[1]:  # the texts after each group
+            values = (values[:self.n_inputs] + self.texts[0] + values[self.n_inputs:]
+                      + self.texts[1])
         return (self.template % (t, *values)).encode()
 
     def encode_slow(self, t: float, values: list[float]) -> bytes:
         """JSON for a step with non-finite values (written as ``null``)."""
-        return schemas.dumps({"t": t,
-                              "inputs": _structured(self.input_fields, values[:self.n_inputs]),
-                              "outputs": _structured(self.output_fields,
-                                                     values[self.n_inputs:])})
+        inputs = _structured(self.input_fields, values[:self.n_inputs])
+        outputs = _structured(self.output_fields, values[self.n_inputs:])
+        for group, fields, texts in ((inputs, self.text_fields[0], self.texts[0]),
+                                     (outputs, self.text_fields[1], self.texts[1])):
+            for f, text in zip(fields, texts, strict=True):
+                group[f.name] = json.loads(text)
+        return schemas.dumps({"t": t, "inputs": inputs, "outputs": outputs})
+
+
+def text_json(value: Any) -> str:
+    """A String's or Binary's value as JSON (a Binary as its base64 digits)."""
+    if isinstance(value, bytes | bytearray):
+        return json.dumps(base64.b64encode(bytes(value)).decode("ascii"))
+    return json.dumps(str(value), ensure_ascii=False)
 
 
 def _field_template(field: Any) -> str:
@@ -326,15 +347,22 @@ class MCAPRecorder(Observer):
                         "step_size": repr(float(info.step_size))}
             # not in _topics: a plant's channel counts its own steps
             inputs, outputs = plant.fields("inputs"), plant.fields("outputs")
-            if plant.input_fields or plant.output_fields:
+            texts_in, texts_out = plant.text_input_fields, plant.text_output_fields
+            if plant.input_fields or plant.output_fields or texts_in or texts_out:
                 metadata["fields"] = json.dumps(
                     {which: [[f.name, f.number, list(f.shape)] for f in fields]
-                     for which, fields in (("inputs", inputs), ("outputs", outputs))})
+                     for which, fields in (("inputs", inputs + texts_in),
+                                           ("outputs", outputs + texts_out))})
             entry = self._channel(
                 topic, schemas.plant_schema(plant.name, plant.inputs, plant.outputs,
-                                            plant.input_fields, plant.output_fields),
+                                            inputs + texts_in if texts_in else
+                                            plant.input_fields,
+                                            outputs + texts_out if texts_out else
+                                            plant.output_fields),
                 metadata)
-            self._plants[plant.name] = _PlantChannel(entry, inputs, outputs)
+            self._plants[plant.name] = _PlantChannel(entry, inputs, outputs,
+                                                     plant.text_input_fields,
+                                                     plant.text_output_fields)
 
     def flush(self) -> None:
         """Write the chunk in progress and hand everything to the operating system (a
@@ -352,7 +380,7 @@ class MCAPRecorder(Observer):
         values = inputs.tolist() + outputs.tolist()
         total = sum(values)
         if total - total == 0.0:  # all finite (NaN/Inf would poison the sum)
-            data = (channel.template % (t, *values)).encode() if not channel.booleans \
+            data = (channel.template % (t, *values)).encode() if channel.plain \
                 else channel.encode(t, values)
         else:
             data = channel.encode_slow(t, values)
@@ -365,6 +393,10 @@ class MCAPRecorder(Observer):
         self._n_steps += 1
         if self._stream is not None and self._stream.failed is not None:
             self._stream.check()
+
+    def on_text(self, t: float, plant: str, inputs: list[Any], outputs: list[Any]) -> None:
+        channel = self._plants[plant]
+        channel.texts = ([text_json(v) for v in inputs], [text_json(v) for v in outputs])
 
     def on_record(self, t: float, topic: str, data: dict[str, Any]) -> None:
         if not self._closed:

@@ -81,7 +81,8 @@ def foxglove_compressed_image_schema() -> dict[str, Any]:
 
 
 _VALUE_SCHEMA = {"float": _NUMBER, "integer": {"type": ["integer", "null"]},
-                 "boolean": {"type": ["boolean", "null"]}}
+                 "boolean": {"type": ["boolean", "null"]}, "string": {"type": "string"},
+                 "binary": {"type": "string", "contentEncoding": "base64"}}
 
 
 def field_schema(number: str, shape: Sequence[int] = ()) -> dict[str, Any]:

@@ -22,9 +22,7 @@ def start_recording(orchestrator: Any, observers: Sequence[Observer]) -> None:
     """Start the plants and hand their initial state to the observers as a first sample,
     so the stored and logged samples hold ``x(t_start)`` too."""
     orchestrator.start()
-    for plant in orchestrator.plants:
-        for observer in observers:
-            observer.on_step(orchestrator.time, plant.name, plant.inputs, plant.outputs)
+    orchestrator.report_state(observers)
 
 
 class RecordedInputs:

@@ -335,10 +335,14 @@ def mpc_columns(run: _Run) -> dict[str, dict[str, np.ndarray]]:
 
 def _connected_inputs(scenario: Scenario, plant_io: dict[str, tuple[list[str], list[str]]]
                       ) -> set[str]:
-    """``plant.input`` of every input a connection drives (not excited by default)."""
+    """``plant.input`` of every numeric input a connection drives (not excited by
+    default; a String or Binary input is not among ``plant_io``'s, nor excited)."""
     driven = set()
     for _, destination in scenario.connections:
-        plant, column = resolve(destination, plant_io, 0)
+        try:
+            plant, column = resolve(destination, plant_io, 0)
+        except ScenarioError:  # a String or Binary input (the scenario checks found it)
+            continue
         driven.add(f"{plant}.{plant_io[plant][0][column]}")
     return driven
 

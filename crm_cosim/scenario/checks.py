@@ -201,14 +201,21 @@ class PlantFileInfo:
         """The outputs a plant exchanges when the scenario names none."""
         return self.variables.get("output", [])
 
-    def columns(self, names: Sequence[str], parameters: Mapping[str, Any] | None = None
-                ) -> list[str]:
-        """The plant's columns for variables ``names``: an array variable's elements as
-        ``name[i,j]`` (its shape as ``parameters`` may set it), a scalar as itself."""
+    def columns(self, names: Sequence[str], parameters: Mapping[str, Any] | None = None,
+                texts: bool = False) -> list[str]:
+        """The plant's float columns for variables ``names``: an array variable's elements
+        as ``name[i,j]`` (its shape as ``parameters`` may set it), a scalar as itself;
+        with ``texts``, its String and Binary variables among ``names`` instead."""
         from crm_cosim.cosim.fmi_values import element_names
 
         if self.model_variables is None:
-            return list(names)
+            return [] if texts else list(names)
+        version = str(self.fmi_version)
+        if texts:
+            return [n for n in names if n in self.model_variables
+                    and not fmi.is_number(self.model_variables[n], version)]
+        names = [n for n in names if n not in self.model_variables
+                 or fmi.is_number(self.model_variables[n], version)]
         by_reference = {self.model_variables[key].valueReference: value
                         for key, value in (parameters or {}).items()
                         if key in self.model_variables}
@@ -314,6 +321,7 @@ def check_plant_variables(scenario: Scenario) -> dict[str, PlantFileInfo]:
 
     info = plant_variables(scenario)
     io_names: dict[str, tuple[list[str], list[str]]] = {}
+    text_names: dict[str, tuple[list[str], list[str]]] = {}
     image_topics: dict[str, str] = {}
     for index, plant in enumerate(scenario.plants):
         found = info[plant.name]
@@ -368,6 +376,8 @@ def check_plant_variables(scenario: Scenario) -> dict[str, PlantFileInfo]:
         given = {**plant.parameters, **plant.start_values}
         io_names[plant.name] = (found.columns(plant.inputs or inputs, given),
                                 found.columns(plant.outputs or outputs, given))
+        text_names[plant.name] = (found.columns(plant.inputs or inputs, texts=True),
+                                  found.columns(plant.outputs or outputs, texts=True))
 
     def resolve(name: str, key: str, which: int) -> tuple[str, int]:
         try:
@@ -375,10 +385,28 @@ def check_plant_variables(scenario: Scenario) -> dict[str, PlantFileInfo]:
         except ValueError as error:
             raise _fail(scenario, key, str(error)) from None
 
+    def connection_end(name: str, key: str, which: int) -> tuple[str, tuple[str, int]]:
+        """``("number", (plant, column))``, or ``("text", ...)`` for a String/Binary."""
+        try:
+            return "number", resolve_variable(name, io_names, which)
+        except ValueError as error:
+            try:
+                return "text", resolve_variable(name, text_names, which)
+            except ValueError:
+                raise _fail(scenario, key, str(error)) from None
+
     driven = set()
     for index, (source, destination) in enumerate(scenario.connections):
-        resolve(source, f"connections[{index}][0]", 1)
-        driven.add(resolve(destination, f"connections[{index}][1]", 0))
+        source_kind, _ = connection_end(source, f"connections[{index}][0]", 1)
+        kind, end = connection_end(destination, f"connections[{index}][1]", 0)
+        if kind != source_kind:
+            what = {"number": "a number", "text": "a String or Binary"}
+            raise _fail(scenario, f"connections[{index}]",
+                        f"cannot connect {source!r} ({what[source_kind]}) to "
+                        f"{destination!r} ({what[kind]}): a number connects to a number, a "
+                        "String to a String")
+        if kind == "number":
+            driven.add(end)
     free_inputs = [(p, column) for p, (ins, _) in io_names.items()
                    for column in range(len(ins)) if (p, column) not in driven]
     model_keys = {"model": "model", **{n: f"models.{n}" for n in scenario.models}}

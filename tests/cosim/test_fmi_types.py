@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from types import SimpleNamespace
 
 import jsonschema
 import numpy as np
@@ -21,9 +22,10 @@ from fmpy import simulate_fmu
 from fmpy.util import validate_result
 from mcap.reader import make_reader
 
+from crm_cosim.cosim import fmi
 from crm_cosim.cosim.fmu_plant import open_fmu_plant
 from crm_cosim.cosim.orchestrator import Orchestrator
-from crm_cosim.errors import FMUError, PlantError
+from crm_cosim.errors import FMUError, PlantError, UsageError
 from crm_cosim.recording import MCAPRecorder, read_log
 from tests.cosim.types import build_types_fmu
 
@@ -140,21 +142,55 @@ def test_floats_become_integers_and_booleans_by_rounding_and_clipping(types_fmus
         plant.terminate()
 
 
-def test_strings_are_named_as_not_exchanged_and_refused_when_asked_for(types_fmus):
-    plant = open_fmu_plant(types_fmus["3.0"], name="types", parameters={"label": "lab"})
-    assert plant.notices == ("plant 'types': not exchanged (their values are not numbers, or "
-                             "they are clocked): string_in (String), string_out (String)",)
-    assert "string_out" not in plant.output_names
-    with pytest.raises(FMUError) as refused:
-        open_fmu_plant(types_fmus["3.0"], outputs=["string_out"])
-    assert refused.value.one_line() == (
-        "FMU types3.fmu: output 'string_out' is a String variable; only numbers (Real, "
-        "Integer, Boolean and Enumeration variables) can be inputs and outputs; a String can "
-        "be given a start value as a parameter")
+@pytest.mark.parametrize("isolation", ["none", "process"])
+@pytest.mark.parametrize("kind", ["cs", "me"])
+def test_strings_and_binaries_travel_as_python_objects(types_fmus, kind, isolation):
+    a = open_fmu_plant(types_fmus["3.0"], name="a", kind=kind, isolation=isolation,
+                       parameters={"label": 'héllo "x"', "binary_in": "00ff10"})
+    b = open_fmu_plant(types_fmus["2.0"], name="b", kind=kind, isolation=isolation)
+    assert [(f.name, f.number) for f in a.text_input_fields] == [("string_in", "string"),
+                                                                ("binary_in", "binary")]
+    assert a.notices == ()  # every variable of the test FMUs is exchanged
+    with Orchestrator([a, b], STEP, connections=[("a.string_out", "b.string_in")]) as run:
+        run.start()
+        assert a.text_outputs == ['héllo "x"', b"\x00\xff\x10"]  # the start values held
+        a.text_inputs[1] = b"abc"
+        run.run_phase("run", 2 * STEP)
+        assert a.text_outputs == ['héllo "x"', b"abc"]
+        # the String input is discrete: a Model Exchange plant sets it in event mode
+        assert b.text_inputs == ['héllo "x"'] and b.text_outputs == ["none"]
+
+
+def test_what_cannot_be_connected_or_set_is_one_line(types_fmus):
+    a = open_fmu_plant(types_fmus["3.0"], name="a")
+    b = open_fmu_plant(types_fmus["2.0"], name="b")
+    with pytest.raises(UsageError) as refused:
+        Orchestrator([a, b], STEP, connections=[("a.string_out", "b.real_in")])
+    assert str(refused.value) == (
+        "cannot connect 'a.string_out' (string) to 'b.real_in' (number): a number connects "
+        "to a number, a string to a string, a binary to a binary")
+    with pytest.raises(UsageError, match=r"'a.binary_out' \(binary\) to 'b.string_in'"):
+        Orchestrator([a, b], STEP, connections=[("a.binary_out", "b.string_in")])
     with pytest.raises(FMUError, match=r"'label' is a scalar String variable; \['a'\] is a list"):
         open_fmu_plant(types_fmus["3.0"], parameters={"label": ["a"]})
     with pytest.raises(FMUError, match=r"'array_in' has 3 values; 2 given"):
         open_fmu_plant(types_fmus["3.0"], parameters={"array_in": [1, 2]})
+    with pytest.raises(FMUError, match=r"'binary_in' is a Binary variable; 'xyz' is not"):
+        open_fmu_plant(types_fmus["3.0"], parameters={"binary_in": "xyz"})
+
+
+def test_clocks_are_named_as_not_exchanged():
+    def variable(name, type_, causality, clocks=None):
+        return SimpleNamespace(name=name, type=type_, causality=causality, clocks=clocks,
+                               dimensions=[])
+
+    described = [variable("tick", "Clock", "input"),
+                 variable("sampled", "Float64", "input", clocks=[1]),
+                 variable("u", "Float64", "input"), variable("s", "String", "output")]
+    assert fmi.not_exchanged(described, "3.0") == ["tick (Clock)", "sampled (Float64, clocked)"]
+    assert [v.name for v in fmi.default_io(described, "input", "3.0")] == ["u"]
+    assert fmi.io_problem(described[1], "input", "3.0") == (
+        "is clocked; clocks and clocked variables are not exchanged")
 
 
 def test_the_log_records_each_type_as_itself(types_fmus, tmp_path):
@@ -176,15 +212,9 @@ def test_the_log_records_each_type_as_itself(types_fmus, tmp_path):
     assert outputs["bool_out"] is True and outputs["int16_out"] == -3
     assert isinstance(outputs["int16_out"], int) and isinstance(outputs["f64_out"], float)
     assert outputs["array_out"] == [2.0, 4.0, 6.0]
-    assert "string_out" not in outputs
-    warnings = [m for _, m in _events(log) if m["level"] == 3]  # foxglove.Log WARNING
-    assert any("string_in (String)" in w["message"] for w in warnings)
+    assert outputs["string_out"] == "none" and outputs["binary_out"] == ""  # base64
     series = read_log(log).plants["types"]
+    assert series.texts["string_out"] == ["none"] * len(messages)
     assert series.output("array_out[3]").tolist() == [6.0] * len(messages)
     assert series.output("bool_out").tolist() == [1.0] * len(messages)
 
-
-def _events(log: Path) -> list[tuple[float, dict]]:
-    with open(log, "rb") as stream:
-        return [(message.log_time / 1e9, json.loads(message.data)) for _, _, message
-                in make_reader(stream).iter_messages(topics=["/events"])]

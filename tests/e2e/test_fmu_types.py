@@ -1,7 +1,6 @@
-"""FMI variable types through ``crm-cosim run`` (issue 25): Integer, Boolean and array
-variables in connections and as a model's features, the warning line for what a plant
-leaves out, a typed log that ``replay`` reads, and one line for a String named where
-only numbers go."""
+"""FMI variable types through ``crm-cosim run`` (issue 25): Integer, Boolean, array and
+String variables in connections, numbers as a model's features, a typed log that
+``replay`` reads, and one line for a String connected to a number."""
 
 from __future__ import annotations
 
@@ -18,22 +17,22 @@ _SCENARIO = '''
 name = "types"
 step_size = 0.01
 connections = [["a.int16_out", "b.f64_in"], ["a.array_out[2]", "b.int8_in"],
-               ["a.bool_out", "b.bool_in"]]
+               ["a.bool_out", "b.bool_in"], ["a.string_out", "b.string_in"]]
 
 [[plants]]
 name = "a"
 fmu = "{fmu}"
 kind = "{kind}"
 isolation = "{isolation}"
-start_values = {{ int16_in = -3, bool_in = true, array_in = [1.0, 2.0, 3.0] }}
+start_values = {{ int16_in = -3, bool_in = true, array_in = [1.0, 2.0, 3.0], label = "A" }}
 
 [[plants]]
 name = "b"
 fmu = "{fmu}"
 kind = "{kind}"
 isolation = "none"
-inputs = ["f64_in", "int8_in", "bool_in"]
-outputs = ["f64_out", "int8_out", "bool_out", "x"]
+inputs = ["f64_in", "int8_in", "bool_in", "string_in"]
+outputs = ["f64_out", "int8_out", "bool_out", "x", "string_out"]
 
 [[phases]]
 name = "train"
@@ -59,8 +58,7 @@ def test_typed_variables_connect_feed_a_model_and_are_logged_as_themselves(
     result = cli("run", scenario, "--output", log, cwd=tmp_path)
     no_traceback(result.stdout, result.stderr)
     assert result.returncode == 0, result.stderr
-    assert ("crm-cosim: warning: plant 'a': not exchanged (their values are not numbers, or "
-            "they are clocked): string_in (String), string_out (String)") in result.stderr
+    assert "warning" not in result.stderr  # every variable of the test FMU is exchanged
     check_log(log, "completed")
     with open(log, "rb") as stream:
         last = {channel.topic: json.loads(message.data) for _, channel, message
@@ -68,7 +66,8 @@ def test_typed_variables_connect_feed_a_model_and_are_logged_as_themselves(
     a, b = last["/plant/a"], last["/plant/b"]
     assert a["outputs"]["int16_out"] == -3 and a["outputs"]["bool_out"] is True
     assert a["outputs"]["array_out"] == [2.0, 4.0, 6.0]
-    assert b["inputs"] == {"f64_in": -3.0, "int8_in": 4, "bool_in": True}
+    assert b["inputs"] == {"f64_in": -3.0, "int8_in": 4, "bool_in": True, "string_in": "A"}
+    assert a["outputs"]["string_out"] == "A" and a["outputs"]["binary_out"] == ""
     assert b["outputs"]["int8_out"] == 4 and b["outputs"]["f64_out"] == -3.0
     assert b["outputs"]["x"] == pytest.approx(-3.0 * 2.0, rel=1e-6)
     replayed = cli("replay", log, cwd=tmp_path)
@@ -76,17 +75,21 @@ def test_typed_variables_connect_feed_a_model_and_are_logged_as_themselves(
     assert replayed.returncode == 0, replayed.stderr
 
 
-def test_a_string_where_numbers_go_is_one_line(tmp_path: Path) -> None:
+def test_a_string_connected_to_a_number_is_one_line(tmp_path: Path) -> None:
     fmu = build_types_fmu(tmp_path, "2.0")
     scenario = tmp_path / "strings.toml"
     scenario.write_text(f'''
 name = "strings"
 step_size = 0.1
+connections = [["a.string_out", "b.real_in"]]
 
 [[plants]]
-name = "p"
+name = "a"
 fmu = "{fmu.name}"
-outputs = ["string_out"]
+
+[[plants]]
+name = "b"
+fmu = "{fmu.name}"
 
 [[phases]]
 name = "run"
@@ -96,7 +99,6 @@ duration = 1.0
     no_traceback(result.stdout, result.stderr)
     assert result.returncode == 2
     assert result.stderr.strip().splitlines()[-1] == (
-        f"crm-cosim: error: {scenario}: plants[0].outputs: output 'string_out' of "
-        "types2.fmu is a String variable; only numbers (Real, Integer, Boolean and "
-        "Enumeration variables) can be inputs and outputs; a String can be given a start "
-        "value as a parameter")
+        f"crm-cosim: error: {scenario}: connections[0]: cannot connect 'a.string_out' (a "
+        "String or Binary) to 'b.real_in' (a number): a number connects to a number, a "
+        "String to a String")

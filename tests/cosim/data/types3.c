@@ -28,7 +28,7 @@ static const Var VARS[] = {
     {9, T_U32, C_INPUT, 1, 1, 8, 0, 0},    {10, T_I64, C_INPUT, 1, 1, 9, 0, 0},
     {11, T_U64, C_INPUT, 1, 1, 10, 0, 0},  {12, T_BOOL, C_INPUT, 1, 1, 11, 0, 0},
     {13, T_ENUM, C_INPUT, 1, 1, 12, 0, 0}, {14, T_REAL, C_INPUT, 0, 3, 13, 0, 0},
-    {15, T_STRING, C_INPUT, 1, 1, 0, 0, 0},
+    {15, T_STRING, C_INPUT, 1, 1, 0, 0, 0}, {16, T_BINARY, C_INPUT, 1, 1, 0, 0, 0},
     {101, T_REAL, C_OUTPUT, 0, 1, 0, 1, 1}, {102, T_REAL, C_OUTPUT, 1, 1, 0, 2, 1},
     {103, T_F32, C_OUTPUT, 0, 1, 0, 3, 1},  {104, T_I8, C_OUTPUT, 1, 1, 0, 4, 1},
     {105, T_U8, C_OUTPUT, 1, 1, 0, 5, 1},   {106, T_I16, C_OUTPUT, 1, 1, 0, 6, 1},
@@ -36,7 +36,7 @@ static const Var VARS[] = {
     {109, T_U32, C_OUTPUT, 1, 1, 0, 9, 1},  {110, T_I64, C_OUTPUT, 1, 1, 0, 10, 1},
     {111, T_U64, C_OUTPUT, 1, 1, 0, 11, 1}, {112, T_BOOL, C_OUTPUT, 1, 1, 0, 12, 1},
     {113, T_ENUM, C_OUTPUT, 1, 1, 0, 13, 1}, {114, T_REAL, C_OUTPUT, 0, 3, 0, 14, 2},
-    {115, T_STRING, C_OUTPUT, 1, 1, 0, 0, 0},
+    {115, T_STRING, C_OUTPUT, 1, 1, 0, 0, 0}, {116, T_BINARY, C_OUTPUT, 1, 1, 0, 0, 0},
     {120, T_REAL, C_OUTPUT, 0, 1, 0, 0, 1}, {121, T_REAL, C_LOCAL, 0, 1, 0, 1, 1},
     {130, T_STRING, C_PARAMETER, 0, 1, 0, 0, 0},
 };
@@ -218,6 +218,39 @@ EXPORT fmi3Status fmi3GetString(fmi3Instance c, const fmi3ValueReference vr[], s
     return fmi3OK;
 }
 
+/* binary_out echoes binary_in */
+EXPORT fmi3Status fmi3SetBinary(fmi3Instance c, const fmi3ValueReference vr[], size_t n,
+                                const size_t sizes[], const fmi3Binary v[], size_t nv) {
+    Model *m = &((Instance *)c)->m;
+    size_t i;
+    if (nv != n) return fail(c, "fmi3SetBinary");
+    for (i = 0; i < n; i++) {
+        const Var *var = find_var(vr[i]);
+        if (!may_set(m, var, T_BINARY)) return fail(c, "fmi3SetBinary");
+        if (sizes[i] > MAX_TEXT) {
+            strcpy(m->message, "too long");
+            return fail(c, "fmi3SetBinary");
+        }
+        memcpy(m->binary, v[i], sizes[i]);
+        m->binary_size = sizes[i];
+    }
+    return fmi3OK;
+}
+
+EXPORT fmi3Status fmi3GetBinary(fmi3Instance c, const fmi3ValueReference vr[], size_t n,
+                                size_t sizes[], fmi3Binary v[], size_t nv) {
+    Model *m = &((Instance *)c)->m;
+    size_t i;
+    if (nv != n) return fail(c, "fmi3GetBinary");
+    for (i = 0; i < n; i++) {
+        const Var *var = find_var(vr[i]);
+        if (!may_get(m, var, T_BINARY)) return fail(c, "fmi3GetBinary");
+        v[i] = m->binary;
+        sizes[i] = m->binary_size;
+    }
+    return fmi3OK;
+}
+
 EXPORT fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 t, fmi3Float64 h,
                              fmi3Boolean noSetFMUStatePriorToCurrentPoint,
                              fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminate,
@@ -332,7 +365,5 @@ NOT_PROVIDED(fmi3SetIntervalDecimal)
 NOT_PROVIDED(fmi3SetIntervalFraction)
 NOT_PROVIDED(fmi3SetShiftDecimal)
 NOT_PROVIDED(fmi3SetShiftFraction)
-NOT_PROVIDED(fmi3GetBinary)
-NOT_PROVIDED(fmi3SetBinary)
 NOT_PROVIDED(fmi3GetClock)
 NOT_PROVIDED(fmi3SetClock)

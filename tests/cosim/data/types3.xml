@@ -33,6 +33,9 @@
     <String name="string_in" valueReference="15" causality="input" variability="discrete">
       <Start value=""/>
     </String>
+    <Binary name="binary_in" valueReference="16" causality="input" variability="discrete">
+      <Start value=""/>
+    </Binary>
     <Float64 name="f64_out" valueReference="101" causality="output" variability="continuous"/>
     <Float64 name="f64_discrete_out" valueReference="102" causality="output" variability="discrete"/>
     <Float32 name="f32_out" valueReference="103" causality="output" variability="continuous"/>
@@ -50,6 +53,7 @@
       <Dimension start="3"/>
     </Float64>
     <String name="string_out" valueReference="115" causality="output" variability="discrete" description="the label"/>
+    <Binary name="binary_out" valueReference="116" causality="output" variability="discrete" description="binary_in"/>
     <Float64 name="x" valueReference="120" causality="output" variability="continuous" initial="exact" start="0"/>
     <Float64 name="der(x)" valueReference="121" causality="local" variability="continuous" derivative="120"/>
     <String name="label" valueReference="130" causality="parameter" variability="fixed">
@@ -72,6 +76,7 @@
     <Output valueReference="113" dependencies="13"/>
     <Output valueReference="114" dependencies="14"/>
     <Output valueReference="115"/>
+    <Output valueReference="116" dependencies="16"/>
     <Output valueReference="120"/>
     <ContinuousStateDerivative valueReference="121"/>
     <InitialUnknown valueReference="121"/>

@@ -2,8 +2,9 @@
  * The model of the test-only "types" FMUs (types2.c: FMI 2.0, types3.c: FMI 3.0; both
  * Co-Simulation and Model Exchange): one input of every numeric type of its version, each
  * with an output that echoes it (out = in), an array input whose output is twice it
- * (FMI 3), a String input and output (a plant cannot exchange them), a String parameter
- * `label` echoed by the String output, and a state x with x' = the Float64/Real input.
+ * (FMI 3), a String input and output and a String parameter `label` that the String
+ * output echoes, an FMI 3 Binary input echoed by a Binary output, and a state x with
+ * x' = the Float64/Real input.
  *
  * Every value is kept as a double (the test values are small integers or exact floats).
  * The FMU enforces FMI's rule on discrete inputs in Model Exchange: they may be set
@@ -17,7 +18,7 @@
 #include <string.h>
 
 enum { T_REAL, T_F32, T_I8, T_U8, T_I16, T_U16, T_I32, T_U32, T_I64, T_U64, T_BOOL,
-       T_ENUM, T_STRING };
+       T_ENUM, T_STRING, T_BINARY };
 enum { C_INPUT, C_OUTPUT, C_PARAMETER, C_LOCAL };
 enum { MODE_INSTANTIATED, MODE_INIT, MODE_EVENT, MODE_CONTINUOUS, MODE_STEP };
 
@@ -39,6 +40,8 @@ typedef struct {
     double values[MAX_VALUES];
     char string_in[MAX_TEXT];
     char label[MAX_TEXT];
+    unsigned char binary[MAX_TEXT];
+    size_t binary_size;
     double x, time;
     int mode, me;
     char message[MAX_TEXT];
