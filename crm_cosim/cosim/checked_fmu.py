@@ -24,12 +24,22 @@ from crm_cosim.errors import FMUError
 
 def kind_offer_line(path: Path, kind: Any, offered: Sequence[str]) -> str:
     """The line for a kind the FMU does not offer (``"FMU x.fmu does not offer kind 'me';
-    it offers: CS"``; FMI's own abbreviations, as ``crm-cosim fmu info`` shows them), or
-    for a kind spelled otherwise than ``"cs"``/``"me"``."""
-    if isinstance(kind, str) and kind.lower() in ("cs", "me"):
-        return f"unknown kind {kind!r}; use 'cs' or 'me'"
+    it offers: CS"``; FMI's own abbreviations, as ``crm-cosim fmu info`` shows them; an
+    FMU that offers only FMI 3 Scheduled Execution is told so)."""
+    if "SE" in offered and not {"CS", "ME"} & set(offered):
+        return (f"FMU {path.name} offers only Scheduled Execution (FMI 3 'SE', a scheduler "
+                "activating its model partitions), which crm-cosim does not run; a plant "
+                "needs Co-Simulation or Model Exchange")
     return (f"FMU {path.name} does not offer kind {kind or '(CS/ME)'!r}; it offers: "
             f"{', '.join(offered) or 'nothing usable'}")
+
+
+def kind_refused_line(path: Path, kind: Any, offered: Sequence[str]) -> str:
+    """The line for a ``kind`` setting that is not ``"cs"`` or ``"me"``: a spelling of one
+    of them, else a kind the FMU does not offer (:func:`kind_offer_line`)."""
+    if isinstance(kind, str) and kind.lower() in ("cs", "me"):
+        return f"unknown kind {kind!r}; use 'cs' or 'me'"
+    return kind_offer_line(path, kind, offered)
 
 
 class CheckedFMU:

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from crm_cosim.cosim import fmi
-from crm_cosim.cosim.checked_fmu import CheckedFMU, kind_offer_line
+from crm_cosim.cosim.checked_fmu import CheckedFMU, kind_refused_line
 from crm_cosim.cosim.extraction import extraction_folder, release
 from crm_cosim.cosim.fmi_values import TextLayout
 from crm_cosim.cosim.integrators import ContinuousStates, Integrator
@@ -66,7 +66,7 @@ def open_fmu_plant(path: str | Path, name: str | None = None, *,
     """
     fmu, description = fmi.read_fmu(path)
     settings = settings_from(settings, options,
-                             lambda kind: kind_offer_line(fmu, kind, fmi.kinds(description)))
+                             lambda kind: kind_refused_line(fmu, kind, fmi.kinds(description)))
     checked = CheckedFMU(fmu, description, settings, name, inputs=inputs, outputs=outputs,
                          parameters=parameters)
     if settings.isolation == "process":

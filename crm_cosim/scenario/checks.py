@@ -280,6 +280,10 @@ def plant_variables(scenario: Scenario) -> dict[str, PlantFileInfo]:
                         f"expected the FMU's version {version}, got {plant.fmi_version}")
         kinds = {"cs": description.coSimulation is not None,
                  "me": description.modelExchange is not None}
+        if not any(kinds.values()):  # FMI 3 Scheduled Execution only
+            from crm_cosim.cosim.checked_fmu import kind_offer_line
+
+            raise _fail(scenario, key, kind_offer_line(path, plant.kind, fmi.kinds(description)))
         if not kinds[plant.kind]:
             raise _fail(scenario, f"plants[{index}].kind",
                         f"the FMU does not support {plant.kind!r} (supports: "

@@ -218,3 +218,23 @@ def test_the_log_records_each_type_as_itself(types_fmus, tmp_path):
     assert series.output("array_out[3]").tolist() == [6.0] * len(messages)
     assert series.output("bool_out").tolist() == [1.0] * len(messages)
 
+
+
+def test_an_fmu_of_scheduled_execution_only_is_told_what_it_is(types_fmus, tmp_path):
+    import zipfile
+
+    folder = tmp_path / "se"
+    with zipfile.ZipFile(types_fmus["3.0"]) as archive:
+        archive.extractall(folder)
+    description = folder / "modelDescription.xml"
+    text = description.read_text()
+    text = text.replace('<ModelExchange modelIdentifier="types3"/>', "").replace(
+        '<CoSimulation modelIdentifier="types3" canHandleVariableCommunicationStepSize="true"/>',
+        '<ScheduledExecution modelIdentifier="types3"/>')
+    description.write_text(text)
+    with pytest.raises(FMUError) as refused:
+        open_fmu_plant(folder)
+    assert refused.value.one_line() == (
+        "FMU se offers only Scheduled Execution (FMI 3 'SE', a scheduler activating its "
+        "model partitions), which crm-cosim does not run; a plant needs Co-Simulation or "
+        "Model Exchange")
