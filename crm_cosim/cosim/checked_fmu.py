@@ -15,31 +15,20 @@ from pathlib import Path
 from typing import Any
 
 from crm_cosim.cosim import fmi
-from crm_cosim.cosim.fmi_binding import FMIBinding, binding_class
-from crm_cosim.cosim.fmi_values import element_names
+from crm_cosim.cosim.fmi_binding import FMIBinding
+from crm_cosim.cosim.fmi_versions import binding_class
+from crm_cosim.cosim.naming import element_names
 from crm_cosim.cosim.protocols import SignalField
 from crm_cosim.cosim.settings import FMUSettings
 from crm_cosim.errors import FMUError
 
 
-def kind_offer_line(path: Path, kind: Any, offered: Sequence[str]) -> str:
-    """The line for a kind the FMU does not offer (``"FMU x.fmu does not offer kind 'me';
-    it offers: CS"``; FMI's own abbreviations, as ``crm-cosim fmu info`` shows them; an
-    FMU that offers only FMI 3 Scheduled Execution is told so)."""
-    if "SE" in offered and not {"CS", "ME"} & set(offered):
-        return (f"FMU {path.name} offers only Scheduled Execution (FMI 3 'SE', a scheduler "
-                "activating its model partitions), which crm-cosim does not run; a plant "
-                "needs Co-Simulation or Model Exchange")
-    return (f"FMU {path.name} does not offer kind {kind or '(CS/ME)'!r}; it offers: "
-            f"{', '.join(offered) or 'nothing usable'}")
-
-
 def kind_refused_line(path: Path, kind: Any, offered: Sequence[str]) -> str:
     """The line for a ``kind`` setting that is not ``"cs"`` or ``"me"``: a spelling of one
-    of them, else a kind the FMU does not offer (:func:`kind_offer_line`)."""
+    of them, else a kind the FMU does not offer (:func:`~crm_cosim.cosim.fmi.kind_offer_line`)."""
     if isinstance(kind, str) and kind.lower() in ("cs", "me"):
         return f"unknown kind {kind!r}; use 'cs' or 'me'"
-    return kind_offer_line(path, kind, offered)
+    return fmi.kind_offer_line(path, kind, offered)
 
 
 class CheckedFMU:
@@ -66,7 +55,7 @@ class CheckedFMU:
         label = f"FMU {path.name}"
         kind = settings.kind
         if kind.upper() not in fmi.kinds(md):
-            raise FMUError(kind_offer_line(path, kind, fmi.kinds(md)))
+            raise FMUError(fmi.kind_offer_line(path, kind, fmi.kinds(md)))
         problem = fmi.missing_binary(path, md, kind)
         if problem:
             raise FMUError(f"{label} {problem}")

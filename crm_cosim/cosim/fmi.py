@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import re
 import zipfile
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -200,6 +201,18 @@ def kinds(description: Any) -> tuple[str, ...]:
     if getattr(description, "scheduledExecution", None) is not None:
         kinds.append("SE")
     return tuple(kinds)
+
+
+def kind_offer_line(path: Path, kind: Any, offered: Sequence[str]) -> str:
+    """The line for a kind the FMU does not offer (``"FMU x.fmu does not offer kind 'me';
+    it offers: CS"``; FMI's own abbreviations, as ``crm-cosim fmu info`` shows them; an
+    FMU that offers only FMI 3 Scheduled Execution is told so)."""
+    if "SE" in offered and not {"CS", "ME"} & set(offered):
+        return (f"FMU {path.name} offers only Scheduled Execution (FMI 3 'SE', a scheduler "
+                "activating its model partitions), which crm-cosim does not run; a plant "
+                "needs Co-Simulation or Model Exchange")
+    return (f"FMU {path.name} does not offer kind {kind or '(CS/ME)'!r}; it offers: "
+            f"{', '.join(offered) or 'nothing usable'}")
 
 
 def _binary_platform(fmi_version: str) -> str:

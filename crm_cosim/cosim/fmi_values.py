@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from crm_cosim.cosim.naming import element_names
 from crm_cosim.errors import PlantError
 
 
@@ -161,14 +162,6 @@ class SignalLayout:
         values = self.values
         for block, positions, _ in self._converters:
             values[positions] = block.values
-
-
-def element_names(name: str, shape: tuple[int, ...]) -> list[str]:
-    """The names of the values of variable ``name`` of ``shape`` (see
-    :attr:`SignalLayout.names`)."""
-    if not shape:
-        return [name]
-    return [f"{name}[{','.join(str(i + 1) for i in index)}]" for index in np.ndindex(*shape)]
 
 
 def _packer(block: ValueBlock, names: Sequence[str]) -> Any:

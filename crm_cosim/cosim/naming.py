@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
+import numpy as np
+
 
 def resolve_variable(name: str, io_names: Mapping[str, Sequence[Sequence[str]]], which: int
                      ) -> tuple[str, int]:
@@ -30,3 +32,12 @@ def resolve_variable(name: str, io_names: Mapping[str, Sequence[Sequence[str]]],
         raise ValueError(f"{what} {name!r} is ambiguous (plants {', '.join(owners)}): write "
                          f"'plant.{name}'")
     return owners[0], list(io_names[owners[0]][which]).index(name)
+
+
+def element_names(name: str, shape: tuple[int, ...]) -> list[str]:
+    """The names of the values of variable ``name`` of ``shape`` in a plant's
+    arrays: a scalar's own name, an array's elements as ``name[i]``, ``name[i,j]``, ...
+    (1-based, row-major, as FMI 3 stores them)."""
+    if not shape:
+        return [name]
+    return [f"{name}[{','.join(str(i + 1) for i in index)}]" for index in np.ndindex(*shape)]

@@ -206,7 +206,7 @@ class PlantFileInfo:
         """The plant's float columns for variables ``names``: an array variable's elements
         as ``name[i,j]`` (its shape as ``parameters`` may set it), a scalar as itself;
         with ``texts``, its String and Binary variables among ``names`` instead."""
-        from crm_cosim.cosim.fmi_values import element_names
+        from crm_cosim.cosim.naming import element_names
 
         if self.model_variables is None:
             return [] if texts else list(names)
@@ -281,9 +281,8 @@ def plant_variables(scenario: Scenario) -> dict[str, PlantFileInfo]:
         kinds = {"cs": description.coSimulation is not None,
                  "me": description.modelExchange is not None}
         if not any(kinds.values()):  # FMI 3 Scheduled Execution only
-            from crm_cosim.cosim.checked_fmu import kind_offer_line
-
-            raise _fail(scenario, key, kind_offer_line(path, plant.kind, fmi.kinds(description)))
+            raise _fail(scenario, key,
+                        fmi.kind_offer_line(path, plant.kind, fmi.kinds(description)))
         if not kinds[plant.kind]:
             raise _fail(scenario, f"plants[{index}].kind",
                         f"the FMU does not support {plant.kind!r} (supports: "

@@ -56,7 +56,8 @@ def test_settable_follows_the_standard(described, settable):
         (variable("output"), "input", "is a output variable, not an input"),
         (variable("output", type_="Integer"), "output", None),
         (variable("input", type_="Boolean"), "input", None),
-        (variable("output", type_="String"), "output", "is a String variable; only numbers"),
+        (variable("output", type_="String"), "output", None),
+        (variable("output", type_="Clock"), "output", "is a Clock; clocks and clocked"),
     ],
 )
 def test_what_can_be_an_input_or_an_output(described, what, problem):
