@@ -96,6 +96,12 @@ class FMUSettings(BaseModel):
                 raise ValueError(f"{', '.join(numbers)} only apply to integrator = \"cvode\" "
                                  "or \"rk4\"; an integrator object has its own "
                                  "(CVode(tolerance=...), RK4(step=...))")
+        else:  # each number belongs to one of the named integrators
+            owner = {"tolerance": "cvode", "integrator_step": "rk4"}
+            for name in given:
+                if name in owner and owner[name] != self.integrator:
+                    raise ValueError(f"'{name}' only applies to integrator = "
+                                     f"\"{owner[name]}\", not \"{self.integrator}\"")
         for name in ("step_timeout", "init_timeout"):
             if getattr(self, name) is not None and self.isolation != "process":
                 raise ValueError(f"'{name}' only applies to isolation = \"process\"")

@@ -214,7 +214,7 @@ class ClusterRegressionModel(ClusterModel):
             input_names: list[str] | None = None) -> ClusterRegressionModel:
         """Identify the model from features ``X`` (T, n), inputs ``U`` (T,) or (T, m) (or
         ``None`` for an autonomous system), uniform times ``t`` (T,), and optionally the
-        feature derivatives ``X_dot`` (T, n) (else ``Ẇ`` by the ``derivative`` strategy)."""
+        feature derivatives ``X_dot`` (T, n) (else ``Ẇ`` by the ``differentiation`` strategy)."""
         self._check_params()
         with thread_limit(self.n_threads):
             return self._fit(X, U, t, X_dot, feature_names, input_names)

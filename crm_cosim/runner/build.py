@@ -85,25 +85,29 @@ def build_model(spec: ModelSpec, seed: int) -> Any:
         return ClusterRegressionModel(
             n_clusters=10 if spec.n_clusters == "auto" else spec.n_clusters,
             poly_order=spec.poly_order, decomposition=decomposition,
-            optimizer=model_optimizer(spec), random_state=seed, n_init=spec.n_init,
-            qr_tol=spec.qr_tol)
+            optimizer=model_optimizer(spec) or "lstsq", random_state=seed,
+            n_init=spec.n_init, qr_tol=spec.qr_tol, differentiation=spec.differentiation)
     from crm_cosim.model.baselines import DMDc, SINDYc
     from crm_cosim.model.regression import TruncatedLeastSquares
 
     if spec.type == "sindyc":
-        return SINDYc(poly_order=spec.poly_order, optimizer=model_optimizer(spec))
+        return SINDYc(poly_order=spec.poly_order, optimizer=model_optimizer(spec) or "stlsq",
+                      differentiation=spec.differentiation)
     return DMDc(optimizer=TruncatedLeastSquares(rank=spec.rank))
 
 
 def model_optimizer(spec: ModelSpec) -> Any:
     """The optimizer object of a model table: its ``optimizer`` table, or its name with
-    ``threshold`` (λ of ``"stlsq"``, α of ``"lasso"``; for SINDYc, ``threshold > 0``
-    selects STLSQ)."""
+    ``threshold`` (λ of ``"stlsq"``, α of ``"lasso"``; a threshold without a name is
+    STLSQ's for SINDYc, least squares' for the CRM); ``None`` when the table names neither
+    (the model's own default)."""
     from crm_cosim.model.regression import from_flat
 
-    if not isinstance(spec.optimizer, str):
+    if spec.optimizer is None and spec.threshold == 0.0:
+        return None
+    if spec.optimizer is not None and not isinstance(spec.optimizer, str):
         return from_flat(spec.optimizer.model_dump())
-    name = "stlsq" if spec.type == "sindyc" and spec.threshold > 0 else spec.optimizer
+    name = spec.optimizer or ("stlsq" if spec.type == "sindyc" else "lstsq")
     return from_flat(name, spec.threshold)
 
 

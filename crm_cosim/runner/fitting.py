@@ -31,13 +31,6 @@ def fit_model(spec: ModelSpec, seed: int, t: np.ndarray, X: np.ndarray, U: np.nd
     model = build_model(spec, seed)
     kwargs: dict[str, Any] = {"feature_names": list(feature_names),
                               "input_names": list(input_names)}
-    if spec.derivative == "central2" and spec.type != "dmdc":
-        # 2nd-order central differences of the features (one-sided 2nd order at the ends),
-        # given to the fit; "central4" is the models' own default (4th-order differences
-        # of their latent trajectory), so nothing is passed for it.
-        from crm_cosim.model.differentiation import FiniteDifference
-
-        kwargs["X_dot"] = FiniteDifference(order=2).differentiate(X, t)
     try:
         # One BLAS/OpenMP thread: these fits are small (k-means on 10^4 x 3, QR of
         # 10^4 x 528), threads only add contention on a busy machine (measured 30x slower

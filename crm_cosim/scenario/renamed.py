@@ -11,7 +11,8 @@ from typing import Any
 #: table kind -> {old key: new key}
 KEYS = {
     "model": {"order": "poly_order", "coefficients": "decomposition",
-              "regression": "optimizer", "qr_tolerance": "qr_tol"},
+              "regression": "optimizer", "qr_tolerance": "qr_tol",
+              "derivative": "differentiation"},
     "target": {"tolerance": "reach_distance", "repeat": "cycle"},
     "seeds": {"model": "random_state"},
 }

@@ -402,19 +402,24 @@ class ModelSpec(_Spec):
             '(inverse distance), "knn", "lasso" (sparse), with their default parameters; or '
             'a table with its parameters, e.g. {kind = "knn", n_neighbors = 5}. The names '
             "and tables of ClusterRegressionModel(decomposition=...)."))
-    optimizer: Literal["lstsq", "stlsq", "lasso"] | OptimizerTable = Field("lstsq", description=(
-        '"lstsq", "stlsq" or "lasso": the regression of the coefficient dynamics (crm, sindyc;'
-        " λ from threshold); or a table with its parameters, e.g. "
-        '{kind = "stlsq", threshold = 0.1}.'))
+    optimizer: Literal["lstsq", "stlsq", "lasso"] | OptimizerTable | None = Field(
+        None, description=(
+            '"lstsq", "stlsq" or "lasso": the regression of the coefficient dynamics (crm, '
+            "sindyc; λ from threshold); or a table with its parameters, e.g. "
+            '{kind = "stlsq", threshold = 0.1}. Default: the model\'s own, as in Python '
+            '(crm: "lstsq"; sindyc: "stlsq" with threshold 0.05; with threshold > 0, '
+            '"stlsq" for sindyc, "lstsq" with that λ for crm).'))
     threshold: Annotated[float, Field(ge=0.0)] = Field(0.0, description=(
-        "λ of a named optimizer: the STLSQ threshold, the Lasso α (0: least squares). For "
-        "SINDYc, threshold > 0 selects STLSQ. With an optimizer table, give λ in the table."))
+        "λ of a named optimizer: the STLSQ threshold, the Lasso α (0: least squares). "
+        "Without an optimizer name, a threshold > 0 selects STLSQ for SINDYc. With an "
+        "optimizer table, give λ in the table."))
     qr_tol: PositiveFloat = Field(1e-10, description="QR pivot tolerance of the library pruning.")
-    derivative: Literal["central4", "central2", "given"] = Field("central4", description=(
-        'Finite differences of the training data: "central4" (the default of the models\' '
-        "derivative=FiniteDifference(order=4): 4th-order differences of their latent "
-        'trajectory) or "central2" (2nd-order differences of the features, given to the fit '
-        "as X_dot)."))
+    differentiation: Literal["central4", "central2"] = Field("central4", description=(
+        "How the model estimates the time derivative of its latent trajectory (the CRM: of "
+        "its cluster coefficients; SINDYc: of the features): the models' differentiation "
+        'strategy, "central4" (FiniteDifference(order=4), their default) or "central2" '
+        "(order 2), the same name in Python (differentiation=...). DMDc, a discrete map, "
+        "uses none."))
     rank: PositiveInt | None = Field(None, description="DMDc SVD rank (default: full).")
     valid_time_tolerance: PositiveFloat = Field(0.2, description=(
         "Valid prediction time: how long the test-phase error stays below this fraction of "
@@ -430,18 +435,15 @@ class ModelSpec(_Spec):
 
     @model_validator(mode="after")
     def _threshold_in_one_place(self) -> ModelSpec:
-        if not isinstance(self.optimizer, str) and self.threshold != 0.0:
+        if self.optimizer is not None and not isinstance(self.optimizer, str) \
+                and self.threshold != 0.0:
             raise ValueError("with an optimizer table, give its threshold (stlsq) or alpha "
                              "(lasso) in the table, not as model.threshold")
+        if self.optimizer == "lstsq" and self.threshold != 0.0:
+            raise ValueError("threshold is the λ of \"stlsq\" and the α of \"lasso\"; "
+                             "least squares (\"lstsq\") has none")
         return self
 
-    @field_validator("derivative")
-    @classmethod
-    def _derivative_supported(cls, derivative: str) -> str:
-        if derivative == "given":
-            raise ValueError("'given' is not supported: a scenario cannot name the derivative "
-                             "outputs; use 'central4' or 'central2'")
-        return derivative
 
 
 # --- controllers and targets ------------------------------------------------------------

@@ -34,6 +34,10 @@ REFUSED = [
     (dict(kind="me", integrator=RK4(step=0.1), tolerance=1e-6),
      'tolerance only apply to integrator = "cvode" or "rk4"; an integrator object has its '
      "own (CVode(tolerance=...), RK4(step=...))"),
+    (dict(kind="me", integrator="cvode", integrator_step=0.5),
+     "'integrator_step' only applies to integrator = \"rk4\", not \"cvode\""),
+    (dict(kind="me", integrator="rk4", tolerance=1e-3),
+     "'tolerance' only applies to integrator = \"cvode\", not \"rk4\""),
     (dict(kind="CS"), "unknown kind 'CS'; use 'cs' or 'me'"),
     (dict(kind="SE"), "FMU lorenz-fmi2.fmu does not offer kind 'SE'; it offers: CS, ME"),
 ]

@@ -53,7 +53,7 @@ def test_names_stay_names_and_tables_become_the_objects() -> None:
     _, model = model_of('model.optimizer="lasso"', "model.threshold=0.01",
                         'model.decomposition={kind="lasso", alpha=0.1}')
     assert model.optimizer == Lasso(alpha=0.01) and model.decomposition == SparseCoding(0.1)
-    _, sindy = model_of('model.type="sindyc"', "model.threshold=0.1")
+    _, sindy = model_of('model.type="sindyc"', 'model.optimizer="stlsq"', "model.threshold=0.1")
     assert isinstance(sindy, SINDYc) and sindy.optimizer == STLSQ(threshold=0.1)
     _, dmdc = model_of('model.type="dmdc"', "model.rank=2")
     assert isinstance(dmdc, DMDc) and dmdc.optimizer == TruncatedLeastSquares(rank=2)
