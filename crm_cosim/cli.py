@@ -1,9 +1,9 @@
 """Command-line interface: argument parsing and error reporting only.
 
-Every command's work lives in :mod:`crm_cosim.commands`; here a
-:class:`~crm_cosim.errors.CrmCosimError` becomes one line on stderr and an exit code:
+Every command's work lives in `crm_cosim.commands`; here a
+[`CrmCosimError`][crm_cosim.errors.CrmCosimError] becomes one line on stderr and an exit code:
 0 success, 1 the work failed (a run, a build), 2 bad usage or a bad input file (scenario,
-FMU, log), 130 interrupted (:mod:`crm_cosim.errors`).
+FMU, log), 130 interrupted ([`crm_cosim.errors`][crm_cosim.errors]).
 """
 
 from __future__ import annotations

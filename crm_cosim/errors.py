@@ -1,8 +1,8 @@
 """Errors a user can cause.
 
-Every exception derived from :class:`CrmCosimError` carries a message that is meant to be
-printed as a single line by the command-line interface (no traceback).  Code that detects
-a user mistake raises one of these; everything else is a bug and may show a traceback.
+Every exception derived from [`CrmCosimError`][crm_cosim.errors.CrmCosimError] carries a message
+that is meant to be printed as a single line by the command-line interface (no traceback).  Code
+that detects a user mistake raises one of these; everything else is a bug and may show a traceback.
 
 One exit code per kind of mistake, the same in every command: 2 when the command line or an
 input file is wrong (usage, a scenario or sweep file, an FMU or a log that is missing or
@@ -24,8 +24,9 @@ class CrmCosimError(Exception):
 
 
 def error_line(error: BaseException) -> str:
-    """One line describing any exception: the message of a :class:`CrmCosimError`, else
-    ``"<type>: <message>"`` (for events and summaries; a bug keeps its type name)."""
+    """One line describing any exception: the message of a
+    [`CrmCosimError`][crm_cosim.errors.CrmCosimError], else ``"<type>: <message>"`` (for events and
+    summaries; a bug keeps its type name)."""
     if isinstance(error, CrmCosimError):
         return error.one_line()
     return f"{type(error).__name__}: {' '.join(str(error).split())}"

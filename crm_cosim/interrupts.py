@@ -1,4 +1,4 @@
-"""How Ctrl-C (SIGINT) reaches a command: a run's :class:`InterruptGate`, and the switch-off
+"""How Ctrl-C (SIGINT) reaches a command: a run's `InterruptGate`, and the switch-off
 once a command is stopping anyway.  Used by the runner and the CLI (so neither imports the
 other for it)."""
 
@@ -48,7 +48,7 @@ class InterruptGate:
     ``KeyboardInterrupt`` raised inside the recorder could leave a chunk half written);
     a press after that, when the step still has not returned (a hung plant), stops at
     once.  Between phases (a model fit has no step to stop at) a Ctrl-C stops at once,
-    except inside :meth:`deferred` sections (log writes), where it is raised at their end,
+    except inside `deferred` sections (log writes), where it is raised at their end,
     and inside an import, where the signal is delivered again 50 ms later.
     """
 

@@ -4,11 +4,11 @@ compiler is used.
 One home for both, so the MPC's compiled NLP, the built-in FMUs and the plate's coupling
 and spin-up checkpoints agree:
 
-* :func:`cache_dir` — ``$CRM_COSIM_CACHE_DIR/<part>`` when that is set, else the
+* `cache_dir` — ``$CRM_COSIM_CACHE_DIR/<part>`` when that is set, else the
   platform's per-user cache: ``$XDG_CACHE_HOME/crm-cosim/<part>`` (default
   ``~/.cache/crm-cosim/<part>``) on Linux and other Unixes, ``~/Library/Caches/crm-cosim``
   on macOS, ``%LOCALAPPDATA%\\crm-cosim`` on Windows;
-* :func:`c_compiler` — ``$CC`` (a command with arguments, as make reads it) when it is set,
+* `c_compiler` — ``$CC`` (a command with arguments, as make reads it) when it is set,
   else the first of ``cc``, ``gcc`` and ``clang`` on the ``PATH``.
 
 The module imports only the standard library: the plate FMU ships it and runs it in a
@@ -40,7 +40,7 @@ def user_cache_root() -> Path:
 
 def cache_dir(*parts: str) -> Path:
     """The cache folder of one part (``cache_dir("mpc")``, ``cache_dir("plate", "native")``):
-    under ``$CRM_COSIM_CACHE_DIR`` when that is set, else under :func:`user_cache_root`.
+    under ``$CRM_COSIM_CACHE_DIR`` when that is set, else under `user_cache_root`.
     Not created here: a writer makes it when it first writes."""
     root = os.environ.get("CRM_COSIM_CACHE_DIR")
     base = Path(root).expanduser() if root else user_cache_root()
@@ -49,7 +49,7 @@ def cache_dir(*parts: str) -> Path:
 
 def c_compiler() -> list[str] | None:
     """The C compiler command as a list (``$CC`` split like a shell would, else the first of
-    :data:`COMPILERS` on the ``PATH``, as its full path); ``None`` when there is none."""
+    `COMPILERS` on the ``PATH``, as its full path); ``None`` when there is none."""
     configured = os.environ.get("CC", "").strip()
     if configured:
         command = shlex.split(configured)

@@ -1,7 +1,7 @@
 """MkDocs hook: the scenario key table of ``scenarios.md``, generated from the schema.
 
 The marker ``<!-- scenario-keys -->`` in ``docs/manual/scenarios.md`` is replaced at build
-time by one table row per field of :class:`crm_cosim.scenario.schema.Scenario` and of every
+time by one table row per field of `crm_cosim.scenario.schema.Scenario` and of every
 table under it (key path, type, default, description), read from
 ``scenario_json_schema()``: the same JSON Schema that ``crm-cosim schema`` writes.
 A field without a ``description=`` fails the build, so the reference cannot drift.

@@ -1,6 +1,6 @@
-"""The built-in FMUs: their registry and builders (:mod:`.registry`): ``lorenz`` and the
+"""The built-in FMUs: their registry and builders (`registry`): ``lorenz`` and the
 plugins of the ``crm_cosim.fmus`` entry-point group (the plate case study,
-:mod:`crm_cosim.plate`, is one).  ``built_in_fmu("lorenz")`` gives a ready ``.fmu``."""
+`crm_cosim.plate`, is one).  ``built_in_fmu("lorenz")`` gives a ready ``.fmu``."""
 
 from crm_cosim.builtin.registry import (
     ENTRY_POINT_GROUP,

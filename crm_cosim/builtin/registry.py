@@ -2,7 +2,7 @@
 
 Each built-in FMU has its sources under ``fmus/<name>/`` (shipped with the package as
 ``crm_cosim.fmu_sources``) and a builder function that turns them into ``.fmu`` files.
-:func:`built_in_fmu` returns the path of a built FMU and (re)builds it first when it is
+`built_in_fmu` returns the path of a built FMU and (re)builds it first when it is
 missing or older than any of its sources.
 
 Where built FMUs go:
@@ -10,7 +10,7 @@ Where built FMUs go:
 * ``$CRM_COSIM_FMU_DIR/<name>/`` when that environment variable is set;
 * ``fmus/<name>/build/`` when its sources are in a writable source checkout of
   crm-cosim (``fmus/<name>/`` or a package such as ``crm_cosim/plate/``);
-* otherwise the ``fmus/<name>/`` folder of :func:`crm_cosim.toolchain.cache_dir` (default
+* otherwise the ``fmus/<name>/`` folder of `crm_cosim.toolchain.cache_dir` (default
   ``~/.cache/crm-cosim/fmus/<name>/``; ``%LOCALAPPDATA%\\crm-cosim\\fmus`` on Windows).
 
 C FMUs are compiled by calling the C compiler directly (``$CC``, else ``cc``, ``gcc`` or
@@ -20,14 +20,15 @@ of them.  The FMI headers are the ones FMPy ships (``fmpy/c-code``).
 
 Where the builders come from:
 
-* ``lorenz`` (C, compiled) registers here, with :func:`register_fmu`;
+* ``lorenz`` (C, compiled) registers here, with `register_fmu`;
 * every other FMU registers as a plugin: an entry point in the group ``crm_cosim.fmus``
-  (:data:`ENTRY_POINT_GROUP`) of any installed distribution, named after the FMU and
-  naming its :class:`BuiltInFMU` (``plate = "crm_cosim.plate.build:FMU"`` in crm-cosim's
-  own ``pyproject.toml``: the plate case study of :mod:`crm_cosim.plate`, packed with
-  PythonFMU).  An entry point is loaded when its name is first asked for
-  (:func:`get_fmu_spec`), so the registry imports no plugin by name and listing the names
-  imports none.  A name registered with :func:`register_fmu` wins over an entry point.
+  (`ENTRY_POINT_GROUP`) of any installed distribution, named after the FMU and
+  naming its [`BuiltInFMU`][crm_cosim.builtin.registry.BuiltInFMU] (``plate =
+  "crm_cosim.plate.build:FMU"`` in crm-cosim's own ``pyproject.toml``: the plate case study of
+  `crm_cosim.plate`, packed with PythonFMU).  An entry point is loaded when its name is first asked
+  for ([`get_fmu_spec`][crm_cosim.builtin.registry.get_fmu_spec]), so the registry imports no plugin
+  by name and listing the names imports none.  A name registered with `register_fmu` wins over an
+  entry point.
 """
 
 from __future__ import annotations
@@ -54,11 +55,19 @@ Builder = Callable[["BuiltInFMU", str, Path], None]
 class BuiltInFMU:
     """One built-in FMU: where its sources are and how to build it.
 
-    ``kinds`` maps each FMI version offered to the interface kinds of that FMU
-    (``("CS", "ME")``).  ``isolation`` is the plant's default ``isolation`` in a scenario
-    (``"none"``: in the run's process; ``"process"``: in a worker process).
-    ``builder(spec, fmi_version, target)`` writes the ``.fmu`` file
-    ``target``.  The FMU is rebuilt when any file of :meth:`source_files` is newer.
+    The FMU is rebuilt when any file of
+    [`source_files`][crm_cosim.builtin.registry.BuiltInFMU.source_files] is newer.
+
+    Args:
+        name: the name a scenario's ``fmu`` key uses (``"lorenz"``).
+        description: one line for ``crm-cosim fmu info``.
+        source_dir: the folder of its sources.
+        kinds: each FMI version offered (``"2.0"``, ``"3.0"``) and the interface kinds of that
+            version (``("CS", "ME")``).
+        builder: ``builder(spec, fmi_version, target)`` writes the ``.fmu`` file ``target``.
+        extra_sources: further files whose change triggers a rebuild.
+        isolation: the plant's default ``isolation`` in a scenario (``"none"``: in the run's
+            process; ``"process"``: in a worker process).
     """
 
     name: str
@@ -84,7 +93,7 @@ _REGISTRY: dict[str, BuiltInFMU] = {}
 
 ENTRY_POINT_GROUP = "crm_cosim.fmus"
 """The entry-point group in which installed distributions register FMUs: each entry point
-is named after its FMU and refers to its :class:`BuiltInFMU`."""
+is named after its FMU and refers to its [`BuiltInFMU`][crm_cosim.builtin.registry.BuiltInFMU]."""
 
 
 def register_fmu(spec: BuiltInFMU, replace: bool = False) -> None:
@@ -96,7 +105,7 @@ def register_fmu(spec: BuiltInFMU, replace: bool = False) -> None:
 
 @cache
 def plugin_entry_points() -> dict[str, metadata.EntryPoint]:
-    """The installed distributions' entry points of :data:`ENTRY_POINT_GROUP` by name (read
+    """The installed distributions' entry points of `ENTRY_POINT_GROUP` by name (read
     once per process: ``plugin_entry_points.cache_clear()`` reads them again)."""
     found: dict[str, metadata.EntryPoint] = {}
     for entry in metadata.entry_points(group=ENTRY_POINT_GROUP):
@@ -111,7 +120,7 @@ def registered_fmus() -> tuple[str, ...]:
 
 
 def _load_plugin(entry: metadata.EntryPoint) -> BuiltInFMU:
-    """Load an entry point of :data:`ENTRY_POINT_GROUP` and register its FMU."""
+    """Load an entry point of `ENTRY_POINT_GROUP` and register its FMU."""
     where = f"entry point {entry.name} = {entry.value!r} ({ENTRY_POINT_GROUP})"
     try:
         spec = entry.load()
@@ -201,7 +210,7 @@ def built_in_fmu(name: str, fmi_version: str = "2.0", kind: str | None = None,
     older than its sources (or when ``force``).
 
     ``kind`` (``"CS"`` or ``"ME"``) only checks that the FMU offers that interface.
-    Raises :class:`~crm_cosim.errors.FMUBuildError` when it cannot be built.
+    Raises [`FMUBuildError`][crm_cosim.errors.FMUBuildError] when it cannot be built.
     """
     spec = get_fmu_spec(name)
     version = _normalise_version(fmi_version)

@@ -1,5 +1,5 @@
 """What cluster-based targets need from a fitted model: its clusters as a
-:class:`ClusterMap` (centroids, assignment, transitions, communities, flippers, feature
+`ClusterMap` (centroids, assignment, transitions, communities, flippers, feature
 names), and the lobes of the cluster graph (a community toured in the flow's direction).
 
 Cluster indices are the model's labels (``labels_`` / ``assign``), 0-based.
@@ -28,7 +28,7 @@ class ClusterMap:
             ``j`` to cluster ``i`` (paper convention).
         communities: optional partition of the clusters (lists of cluster indices).
         flippers: optional flipper clusters (connecting communities).
-        feature_names: optional names of the features, for :class:`FeatureGoalTarget`.
+        feature_names: optional names of the features, for `FeatureGoalTarget`.
     """
 
     centroids: np.ndarray
@@ -60,7 +60,8 @@ class ClusterMap:
         return int(self.centroids.shape[0])
 
     def check_cluster(self, cluster: Any, what: str = "target cluster") -> int:
-        """``cluster`` as an int in ``[0, K)``, else a :class:`ControllerError`."""
+        """``cluster`` as an int in ``[0, K)``, else a
+        [`ControllerError`][crm_cosim.errors.ControllerError]."""
         if isinstance(cluster, bool) or not isinstance(cluster, int | np.integer):
             raise ControllerError(f"{what} must be an integer cluster index, got {cluster!r}")
         if not 0 <= int(cluster) < self.n_clusters:

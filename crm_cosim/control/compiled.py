@@ -1,15 +1,15 @@
 """Compiled NLP functions for CasADi solvers, kept on disk so that each is compiled once.
 
-:func:`compiled_nlpsol` asks CasADi for the C code of the functions a solver evaluates
+`compiled_nlpsol` asks CasADi for the C code of the functions a solver evaluates
 (``generate_dependencies``: the objective and constraints, their derivatives, the
 Lagrangian's Hessian), compiles it with the system C compiler into a shared library under
-:func:`cache_dir`, named by a digest of the code and the compiler's command, and builds
+`cache_dir`, named by a digest of the code and the compiler's command, and builds
 the solver on that library.  The code holds the model's coefficients and the MPC's
 weights, so a refit or another weight is another library; the next MPC of the same model
 and settings finds its library and skips the compile (seconds).  The solver's own options
 (its time-cap callback too) are not in the library, so every MPC can be cached.
 
-The folder keeps the :data:`KEEP` most recently used libraries.  A folder that cannot be
+The folder keeps the `KEEP` most recently used libraries.  A folder that cannot be
 written costs only the next compile (the library is then built in a temporary folder).
 Nothing is left in the working directory: CasADi writes the code there (it accepts no
 other folder), and it is moved out at once.
@@ -111,7 +111,7 @@ def _store(built: Path, library: Path) -> bool:
 
 
 def _prune(folder: Path) -> None:
-    """Delete all but the :data:`KEEP` most recently used compiled libraries."""
+    """Delete all but the `KEEP` most recently used compiled libraries."""
     files = sorted(folder.glob("nlp-*.so"), key=lambda f: f.stat().st_mtime, reverse=True)
     for stale in files[KEEP:]:
         with contextlib.suppress(OSError):

@@ -1,4 +1,4 @@
-"""The MPC as a :class:`~crm_cosim.cosim.protocols.Controller` for the orchestrator.
+"""The MPC as a `Controller` for the orchestrator.
 
 Every ``period`` the controller reads the plant's measured features, assigns them to a
 cluster, lets the target advance (hopping, flipper trigger), encodes the measurement with
@@ -40,13 +40,13 @@ class MPCController:
     Args:
         model: the fitted model (``dynamics()`` and ``encode(X)``).
         target: the target's settings (a
-            :class:`~crm_cosim.control.targets.TargetSettings` such as
+            [`TargetSettings`][crm_cosim.control.targets.TargetSettings] such as
             ``PointTarget(...)``), bound here to the model's clusters.
-        settings: the :class:`~crm_cosim.control.settings.MPCSettings` of the MPC built
+        settings: the [`MPCSettings`][crm_cosim.control.settings.MPCSettings] of the MPC built
             from ``model`` (a scenario's ``[controller]`` table is one).
         outputs: names of the measured plant outputs, in the model's feature order.
         inputs: names of the plant inputs the controller drives.
-        mpc: a prebuilt :class:`ClusterMPC` instead of ``settings``.
+        mpc: a prebuilt [`ClusterMPC`][crm_cosim.control.mpc.ClusterMPC] instead of ``settings``.
         clusters: the cluster map for cluster targets; default
             ``ClusterMap.from_model(model, analysis)`` when the model has clusters.
         analysis: the model's cluster analysis (transitions, communities, flippers).
@@ -55,9 +55,9 @@ class MPCController:
             changing ``settings``.
 
     Attributes:
-        target: the :class:`~crm_cosim.control.targets.BoundTarget` the target's settings
+        target: the [`BoundTarget`][crm_cosim.control.targets.BoundTarget] the target's settings
             resolved into (a target the model cannot serve raises
-            :class:`~crm_cosim.control.targets.TargetError`).
+            [`TargetError`][crm_cosim.control.targets.TargetError]).
         period: the controller's period, the MPC's ``period``.
     """
 

@@ -13,7 +13,7 @@ import numpy as np
 
 
 class Signal:
-    """A scalar input signal ``u(t)``; subclasses implement :meth:`evaluate`."""
+    """A scalar input signal ``u(t)``; subclasses implement `evaluate`."""
 
     def evaluate(self, t: np.ndarray) -> np.ndarray:
         """Signal values at the times ``t`` (same shape)."""
@@ -144,7 +144,7 @@ class SignalController:
     """Drives plant inputs with excitation signals: the controller-protocol adapter.
 
     ``inputs`` names the driven inputs (``"plant.var"`` or ``"var"``), ``signals`` gives
-    one :class:`Signal` per input (a single signal drives one input).  It reads no
+    one `Signal` per input (a single signal drives one input).  It reads no
     outputs.  ``period`` is the sampling period (``None``: every communication step).
     The signals are evaluated in vectorised blocks on the sampling grid of the phase, so
     a call costs an index lookup; off-grid times are evaluated directly.

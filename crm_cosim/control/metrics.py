@@ -1,15 +1,15 @@
 """Closed-loop metrics computed from a run's arrays (pure numpy).
 
-* :func:`kaiser_cost` — Kaiser et al. (2018)'s closed-loop cost
+* `kaiser_cost` — Kaiser et al. (2018)'s closed-loop cost
   ``J = Σ_t (x_t−x_ref)ᵀQ(x_t−x_ref) + R_Δu (u_t−u_{t−1})² + R_u u_t²``;
-* :func:`time_to_reach` / :func:`time_to_stay` — first entry into, and final entry into
+* `time_to_reach` / `time_to_stay` — first entry into, and final entry into
   (reach *and stay*), a ball around the target (a point or a reference per sample);
-  :func:`time_to_cluster` — first sample in the target cluster;
-* :func:`input_effort` — ``Σ u²`` (optionally × dt);
-* :func:`lobe_switches` — sign changes of one feature with a hysteresis band, and
-  :func:`community_switches` — changes of the community of the assigned cluster;
-* :func:`residence_times` — fraction of time per cluster and mean visit duration;
-* :func:`dominant_frequency` — the spectral peak of one feature (frequency shift).
+  `time_to_cluster` — first sample in the target cluster;
+* `input_effort` — ``Σ u²`` (optionally × dt);
+* `lobe_switches` — sign changes of one feature with a hysteresis band, and
+  `community_switches` — changes of the community of the assigned cluster;
+* `residence_times` — fraction of time per cluster and mean visit duration;
+* `dominant_frequency` — the spectral peak of one feature (frequency shift).
 """
 
 from __future__ import annotations
@@ -76,7 +76,7 @@ def time_to_reach(t: np.ndarray, X: np.ndarray, target: np.ndarray, radius: floa
 def time_to_stay(t: np.ndarray, X: np.ndarray, target: np.ndarray, radius: float,
                  active: np.ndarray | None = None) -> float:
     """Time from ``t[0]`` after which every sample stays within ``radius`` (``inf`` if the
-    last sample is outside).  ``target`` and ``active`` as for :func:`time_to_reach`: only
+    last sample is outside).  ``target`` and ``active`` as for `time_to_reach`: only
     active samples count, and the last one decides."""
     inside, counted = _inside(X, target, radius, active)
     if not counted.any():

@@ -1,20 +1,20 @@
 """Model predictive control over an identified polynomial model (paper Section 2.3).
 
-:class:`ClusterMPC` builds, once, a small NLP in CasADi from the arrays of a
-:class:`~crm_cosim.model.dynamics.PolynomialDynamics` (the CRM, SINDYc or DMDc):
+[`ClusterMPC`][crm_cosim.control.mpc.ClusterMPC] builds, once, a small NLP in CasADi from the arrays
+of a [`PolynomialDynamics`][crm_cosim.model.dynamics.PolynomialDynamics] (the CRM, SINDYc or DMDc):
 
 * decision variables (``formulation="single_shooting"``): the ``n_c`` input moves
   ``u_0 … u_{n_c-1}``; after ``n_c`` the last move is held up to the prediction horizon
   ``n_p``.  With ``formulation="multiple_shooting"`` the predicted states are decision
   variables too and the model's step is an equality constraint per sample, ordered stage
   by stage (``u_0, s_1, u_1, s_2, …``) so that the Hessian is block diagonal and the
-  solver's work grows about linearly with ``n_p`` (see :meth:`ClusterMPC._multiple_shooting`);
+  solver's work grows about linearly with ``n_p`` (see `ClusterMPC._multiple_shooting`);
   ``formulation="auto"`` (the default) picks single shooting below ``n_p = 20`` and
   multiple shooting from there on;
 * compilation (``jit``): the multiple-shooting NLP is one stage function mapped over the
   horizon, so its C code stays small whatever ``n_p``; by default it is compiled with the
   system C compiler (a few seconds, once: the compiled code is cached on disk, see
-  :mod:`crm_cosim.control.compiled`) and falls back to CasADi's virtual machine when there
+  `crm_cosim.control.compiled`) and falls back to CasADi's virtual machine when there
   is no working compiler;
 * prediction: the model's own discretisation — RK4 with ``rk4_substeps`` sub-steps per
   ``period`` (the sample time) for continuous dynamics, ``period/dt`` applications of the
@@ -28,17 +28,17 @@
   with ``feature_scaling="minmax"`` the tracking error is measured in min–max-normalised
   features, as the authors' MATLAB objective does: each feature's error is divided by its
   range (max − min) over the model's training data, i.e. the weight on the original units
-  is ``S⁻¹ Q S⁻¹`` with ``S = diag(range)`` (:func:`feature_weight`);
+  is ``S⁻¹ Q S⁻¹`` with ``S = diag(range)`` (`feature_weight`);
 * parameters (current latent state, target trajectory, previous input) are NLP parameters,
   so the solver is built once and every solve is warm-started from the previous plan
   shifted by one sample;
 * the prediction runs in the exact reduced coordinates the library and the read-out
-  depend on (see :meth:`ClusterMPC._reduction`).
+  depend on (see `ClusterMPC._reduction`).
 
 A solve never raises on a numerical failure: when the solver fails, exceeds its cap or
 returns non-finite numbers, the *fallback* applies — the previous plan shifted by one
 sample while it lasts, else the previous input, clipped to the bounds — and the result
-says so (``fallback``, ``success=False``).  The :mod:`crm_cosim.control.controller`
+says so (``fallback``, ``success=False``).  The `crm_cosim.control.controller`
 turns that into an event for the observers.
 
 Why this module is long: the NLP, its exact reduction, the solver options, the time-cap
@@ -176,8 +176,9 @@ def feature_weight(Q: np.ndarray, feature_range: np.ndarray | None) -> np.ndarra
 
 def training_range(model: Any, n_features: int) -> np.ndarray:
     """Per-feature range (max − min) of a fitted model's training data, from its
-    ``feature_min_`` and ``feature_max_``; a :class:`ControllerError` when the model has
-    none or a feature was constant in training (its error cannot be normalised)."""
+    ``feature_min_`` and ``feature_max_``; a [`ControllerError`][crm_cosim.errors.ControllerError]
+    when the model has none or a feature was constant in training (its error cannot be
+    normalised)."""
     low, high = getattr(model, "feature_min_", None), getattr(model, "feature_max_", None)
     if low is None or high is None:
         raise ControllerError(
@@ -315,17 +316,18 @@ class _Plan:
 
 
 class ClusterMPC:
-    """Nonlinear MPC over a model's :class:`PolynomialDynamics`, solved with CasADi.
+    """Nonlinear MPC over a model's
+    [`PolynomialDynamics`][crm_cosim.model.dynamics.PolynomialDynamics], solved with CasADi.
 
     Args:
         model: a fitted model exposing ``dynamics()`` (CRM, SINDYc, DMDc) or the
-            :class:`PolynomialDynamics` itself.
-        settings: the :class:`~crm_cosim.control.settings.MPCSettings` (a scenario's
+            [`PolynomialDynamics`][crm_cosim.model.dynamics.PolynomialDynamics] itself.
+        settings: the [`MPCSettings`][crm_cosim.control.settings.MPCSettings] (a scenario's
             ``[controller]`` table is one); each attribute is documented there.
         **changes: settings given by name instead, or changing ``settings``' values, e.g.
             ``ClusterMPC(crm, n_p=20, period=0.01)``.
 
-    The settings are kept as given (:attr:`settings`); what the MPC resolves from them
+    The settings are kept as given (`settings`); what the MPC resolves from them
     for the model lives in its own attributes:
 
     Attributes:
@@ -346,13 +348,13 @@ class ClusterMPC:
         u_min, u_max: the input bounds, one per input.
         map_steps: applications of a discrete model's map per period (0: continuous).
 
-    The model-dependent checks are made here, as one-line :class:`ControllerError`: the
-    sizes of the weights and bounds, ``u_min ≤ u_max``, a period that is a whole number of
-    a discrete model's steps, the training ranges ``"minmax"`` needs, and a QP solver
-    this CasADi has.  ``max_time`` is a wall-clock cap per solve: IPOPT stops at it
-    (``max_wall_time``); SQP is stopped by an iteration callback at the first iteration
-    after it, and a solve that converged but took longer is rejected too; either way the
-    result has status ``"time_cap_exceeded"`` and the fallback applies.
+    The model-dependent checks are made here, as one-line
+    [`ControllerError`][crm_cosim.errors.ControllerError]: the sizes of the weights and bounds,
+    ``u_min ≤ u_max``, a period that is a whole number of a discrete model's steps, the training
+    ranges ``"minmax"`` needs, and a QP solver this CasADi has.  ``max_time`` is a wall-clock cap
+    per solve: IPOPT stops at it (``max_wall_time``); SQP is stopped by an iteration callback at the
+    first iteration after it, and a solve that converged but took longer is rejected too; either way
+    the result has status ``"time_cap_exceeded"`` and the fallback applies.
     """
 
     def __init__(self, model: ControlModel | PolynomialDynamics,
@@ -716,8 +718,9 @@ class ClusterMPC:
         """One MPC step from latent state ``z0`` towards ``target``; updates the warm start.
 
         ``target`` is a feature point (n_features,) or a trajectory (n_p, n_features).
-        ``u_prev`` defaults to the input this MPC applied last (or :meth:`reset`'s value).
-        Never raises on a solver failure: see the module docstring for the fallback.
+        ``u_prev`` defaults to the input this MPC applied last (or
+        [`reset`][crm_cosim.control.mpc.ClusterMPC.reset]'s value). Never raises on a solver
+        failure: see the module docstring for the fallback.
         """
         z0 = self._latent(z0)
         T = self.target_trajectory(target)

@@ -1,17 +1,18 @@
-"""The settings of the control components, validated once: :class:`MPCSettings` (the
-:class:`~crm_cosim.control.mpc.ClusterMPC`'s) and the base every target's settings share.
+"""The settings of the control components, validated once:
+[`MPCSettings`][crm_cosim.control.settings.MPCSettings] (the
+[`ClusterMPC`][crm_cosim.control.mpc.ClusterMPC]'s) and the base every target's settings share.
 
 A settings object is a frozen pydantic model: every attribute is documented once, by its
 ``description=`` (the scenario schema, ``crm-cosim schema`` and the docs' key table show
 the same text), has one default and one name, and is checked when the object is made.  The
-scenario's ``[controller]`` table *is* an :class:`MPCSettings` (its schema class extends
-it), so a scenario file validates into exactly the object the MPC takes.  The components
-never rewrite their settings: what they resolve from them (the control horizon for
+scenario's ``[controller]`` table *is* an [`MPCSettings`][crm_cosim.control.settings.MPCSettings]
+(its schema class extends it), so a scenario file validates into exactly the object the MPC takes.
+The components never rewrite their settings: what they resolve from them (the control horizon for
 ``n_c = None``, the formulation in use for ``"auto"``, the weights as matrices) lives in
 their own attributes.
 
-An invalid value raises pydantic's ``ValidationError``, which :mod:`crm_cosim.scenario.load`
-puts in the scenario's words and :func:`settings_error` in one line for the components
+An invalid value raises pydantic's ``ValidationError``, which `crm_cosim.scenario.load`
+puts in the scenario's words and `settings_error` in one line for the components
 that take settings by name (``ClusterMPC(model, n_p=0)``, ``make_target("cluster", ...)``).
 This module imports neither CasADi nor the models: the scenario schema imports it.
 """
@@ -46,8 +47,9 @@ _MEMBER = re.compile(r"^(constrained-[a-z]+|float|int|bool|str|none|function-.*|
 
 
 def settings_error(error: ValidationError, owner: str) -> ControllerError:
-    """A :class:`ControllerError` of one line from a pydantic validation error:
-    ``"<owner>: <key>: <what was wrong> (got <value>)"``, naming the first problem."""
+    """A [`ControllerError`][crm_cosim.errors.ControllerError] of one line from a pydantic
+    validation error: ``"<owner>: <key>: <what was wrong> (got <value>)"``, naming the first
+    problem."""
     problems = error.errors()
     first = problems[0]
     key = ".".join(str(part) for part in first["loc"]
@@ -74,7 +76,7 @@ class Settings(BaseModel):
     by position too, e.g. ``ClusterTarget(4)``; an invalid value raises pydantic's
     ``ValidationError`` (a ``ValueError``), as inside a scenario (the components that take
     settings by name, such as ``ClusterMPC(model, n_p=0)``, turn it into a one-line
-    :class:`ControllerError`).
+    [`ControllerError`][crm_cosim.errors.ControllerError]).
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -134,7 +136,7 @@ def _weight_problem(value: Weight) -> str | None:
 
 
 class MPCSettings(Settings):
-    """The settings of the cluster-model MPC (:class:`~crm_cosim.control.mpc.ClusterMPC`),
+    """The settings of the cluster-model MPC ([`ClusterMPC`][crm_cosim.control.mpc.ClusterMPC]),
     one attribute per scenario key of ``[controller]``; see each field's description."""
 
     period: PositiveFloat = Field(0.01, allow_inf_nan=False, description=(

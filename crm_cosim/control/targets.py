@@ -6,28 +6,36 @@ A target has two parts:
   ``description=``: the scenario's ``target`` tables are these classes, so a scenario file
   validates into exactly the objects the controller takes —
 
-  - :class:`PointTarget`: a point in feature space (fixed point, off-attractor point);
-  - :class:`ClusterTarget`: a cluster's centroid;
-  - :class:`FeatureGoalTarget`: the cluster with the highest/lowest value of a feature
+  - [`PointTarget`][crm_cosim.control.targets.PointTarget]: a point in feature space (fixed point,
+  off-attractor point);
+  - [`ClusterTarget`][crm_cosim.control.targets.ClusterTarget]: a cluster's centroid;
+  - [`FeatureGoalTarget`][crm_cosim.control.targets.FeatureGoalTarget]: the cluster with the
+  highest/lowest value of a feature
     (high lift / low drag);
-  - :class:`LobeTarget`: hopping around the clusters of one community ("lobe control");
-  - :class:`HoppingTarget`: a sequence of clusters, switching to the next when the current
+  - [`LobeTarget`][crm_cosim.control.targets.LobeTarget]: hopping around the clusters of one
+  community ("lobe control");
+  - [`HoppingTarget`][crm_cosim.control.targets.HoppingTarget]: a sequence of clusters, switching to
+  the next when the current
     one is reached (the plant is assigned to it, or within ``reach_distance`` of its
     centroid) or after ``dwell_time``, optionally cycling;
-  - :class:`FlipperTarget`: no input until the plant enters the flipper cluster, then MPC
+  - [`FlipperTarget`][crm_cosim.control.targets.FlipperTarget]: no input until the plant enters the
+  flipper cluster, then MPC
     to a cluster (paper Fig. 3B);
 
 * the **bound target** that follows the plant during a run, made by one mechanism:
   ``settings.bind(clusters)`` resolves the settings against a fitted model's
-  :class:`~crm_cosim.control.clusters.ClusterMap` (its centroids, communities, flippers
-  and feature names) and returns a :class:`BoundTarget`: a :class:`FixedTarget` (point,
-  cluster, feature goal), a :class:`TourTarget` (hopping, lobe) or a
-  :class:`TriggeredTarget` (flipper).  Each sample the controller calls its ``update``
-  with the measured features and their cluster and asks its ``reference()``: the feature
-  point of the next MPC solve, or ``None`` for "do not act" (zero input).
+  `ClusterMap` (its centroids, communities, flippers
+  and feature names) and returns a [`BoundTarget`][crm_cosim.control.targets.BoundTarget]: a
+  [`FixedTarget`][crm_cosim.control.targets.FixedTarget] (point, cluster, feature goal), a
+  [`TourTarget`][crm_cosim.control.targets.TourTarget] (hopping, lobe) or a
+  [`TriggeredTarget`][crm_cosim.control.targets.TriggeredTarget] (flipper).  Each sample the
+  controller calls its ``update`` with the measured features and their cluster and asks its
+  ``reference()``: the feature point of the next MPC solve, or ``None`` for "do not act" (zero
+  input).
 
-A target of one's own is a :class:`TargetSettings` subclass with a ``kind`` and a
-``bind`` that returns a :class:`BoundTarget` (``tests/control/test_targets.py`` has one).
+A target of one's own is a [`TargetSettings`][crm_cosim.control.targets.TargetSettings] subclass
+with a ``kind`` and a ``bind`` that returns a [`BoundTarget`][crm_cosim.control.targets.BoundTarget]
+(``tests/control/test_targets.py`` has one).
 
 Cluster indices are the model's labels (``labels_`` / ``assign``), 0-based.
 """
@@ -53,7 +61,12 @@ class TargetError(ControllerError):
 
 @dataclass
 class TargetEvent:
-    """Something a target wants reported (a switch to a new cluster, a trigger)."""
+    """Something a target wants reported (a switch to a new cluster, a trigger).
+
+    Args:
+        message: one line for the run's ``/events``.
+        details: JSON-friendly facts logged beside it (the new cluster, the time).
+    """
 
     message: str
     details: dict[str, Any] = field(default_factory=dict)
@@ -63,8 +76,13 @@ class TargetEvent:
 class BoundTarget:
     """A target resolved against a model: what the controller asks every sample.
 
+    Args:
+        settings: the [`TargetSettings`][crm_cosim.control.targets.TargetSettings] it is bound
+            from.
+
     Attributes:
-        settings: the :class:`TargetSettings` it was bound from (never changed).
+        settings: the [`TargetSettings`][crm_cosim.control.targets.TargetSettings] it was bound from
+            (never changed).
     """
 
     def __init__(self, settings: TargetSettings) -> None:
@@ -92,11 +110,18 @@ class BoundTarget:
 class FixedTarget(BoundTarget):
     """One feature point for the whole phase: a point, or a cluster's centroid.
 
+    Args:
+        settings: the settings it is bound from.
+        point: the feature point steered to.
+        cluster: the cluster whose centroid it is (``None`` for a point).
+        **details: further JSON-friendly facts for
+            [`describe`][crm_cosim.control.targets.BoundTarget.describe] (a feature goal's
+            feature column and goal).
+
     Attributes:
         point: the feature point steered to.
         cluster: the cluster whose centroid it is (``None`` for a point).
-        details: further JSON-friendly facts for :meth:`describe` (a feature goal's
-            feature column and goal).
+        details: the further facts given.
     """
 
     def __init__(self, settings: TargetSettings, point: np.ndarray, cluster: int | None = None,
@@ -123,6 +148,19 @@ class TourTarget(BoundTarget):
     sequence after the last cluster; otherwise the last one is kept.  With
     ``start_nearest`` the sequence starts after the entry closest to the first measured
     state (so a cyclic tour starts where the trajectory is).
+
+    Args:
+        settings: the settings it is bound from.
+        clusters: the model's clusters (centroids and assignment).
+        sequence: the clusters to visit, in order (each checked against ``clusters``).
+        reach_distance: reached also within this distance of the target's centroid
+            (``None``: only when assigned to it).
+        dwell_time: seconds after which the target switches even if not reached (``None``:
+            never).
+        cycle: start the sequence again after its last cluster (else keep the last).
+        start_nearest: start after the entry closest to the first measured state.
+        **details: further JSON-friendly facts for
+            [`describe`][crm_cosim.control.targets.BoundTarget.describe].
     """
 
     def __init__(self, settings: TargetSettings, clusters: ClusterMap, sequence: Sequence[int],
@@ -200,6 +238,12 @@ class TriggeredTarget(BoundTarget):
     """Flipper-triggered steering: zero input until the plant enters ``flipper_cluster``,
     then MPC to ``target_cluster``'s centroid (for the rest of the phase).
 
+    Args:
+        settings: the settings it is bound from.
+        clusters: the model's clusters (centroids and assignment).
+        target_cluster: the cluster steered to once triggered.
+        flipper_cluster: the cluster whose entry triggers the steering.
+
     Attributes:
         triggered: whether the flipper cluster has been entered in this phase.
         trigger_time: when it was (``None`` before).
@@ -239,7 +283,8 @@ class TriggeredTarget(BoundTarget):
 # --- settings: one class per kind ----------------------------------------------------------
 class TargetSettings(Settings):
     """Base of the targets' settings: a ``kind`` (the scenario's ``kind = "..."``) and
-    :meth:`bind`, the one way from settings to the :class:`BoundTarget` of a run.
+    [`bind`][crm_cosim.control.targets.TargetSettings.bind], the one way from settings to the
+    [`BoundTarget`][crm_cosim.control.targets.BoundTarget] of a run.
 
     Made from Python the ``kind`` is filled in (``ClusterTarget(4)``); a value the kind
     does not allow raises pydantic's ``ValidationError``.
@@ -253,13 +298,15 @@ class TargetSettings(Settings):
 
     def bind(self, clusters: ClusterMap | None) -> BoundTarget:
         """The target resolved against a model's clusters (``None``: a model without
-        clusters); a :class:`ControllerError` naming what the model lacks when it cannot
-        serve the target (the controller reports it as a :class:`TargetError`)."""
+        clusters); a [`ControllerError`][crm_cosim.errors.ControllerError] naming what the model
+        lacks when it cannot serve the target (the controller reports it as a
+        [`TargetError`][crm_cosim.control.targets.TargetError])."""
         raise NotImplementedError
 
     def require_clusters(self, clusters: ClusterMap | None) -> ClusterMap:
-        """``clusters``, else the :class:`ControllerError` of a target that needs a
-        cluster model (for a :meth:`bind` that resolves clusters)."""
+        """``clusters``, else the [`ControllerError`][crm_cosim.errors.ControllerError] of a target
+        that needs a cluster model (for a [`bind`][crm_cosim.control.targets.TargetSettings.bind]
+        that resolves clusters)."""
         if clusters is None:
             raise ControllerError(
                 f"{type(self).__name__} needs a cluster model (centroids) to resolve its "
@@ -472,8 +519,8 @@ TARGET_KINDS: dict[str, type[TargetSettings]] = {
 def make_target(kind: str, **settings: Any) -> TargetSettings:
     """A target's settings from a kind and its keys, as a scenario's ``target`` table
     gives them, e.g. ``make_target("hopping", clusters=[7, 8, 9, 0])`` (nested tables such
-    as a flipper's ``then`` may be dicts); a one-line :class:`ControllerError` for an
-    unknown kind or value."""
+    as a flipper's ``then`` may be dicts); a one-line
+    [`ControllerError`][crm_cosim.errors.ControllerError] for an unknown kind or value."""
     if kind not in TARGET_KINDS:
         raise ControllerError(
             f"unknown target kind {kind!r} (expected one of {', '.join(TARGET_KINDS)})")

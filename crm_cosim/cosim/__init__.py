@@ -1,4 +1,4 @@
-"""Co-simulation: FMU plants (:func:`open_fmu_plant` and its settings and integrators),
+"""Co-simulation: FMU plants (`open_fmu_plant` and its settings and integrators),
 log-replay plants, the lockstep orchestrator.
 
 The names below are imported lazily (PEP 562), so that ``crm_cosim.cosim.fmi`` (all a

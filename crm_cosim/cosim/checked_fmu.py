@@ -1,9 +1,9 @@
 """An FMU's model description checked for one plant, before any binary is loaded.
 
-:class:`CheckedFMU` applies the rules of :mod:`crm_cosim.cosim.fmi` to what a plant asks
+`CheckedFMU` applies the rules of `crm_cosim.cosim.fmi` to what a plant asks
 of an FMU (its kind, the variables it exchanges, its parameters and start values) and
 keeps what every FMU plant needs to start.  The in-process plants and the isolated one are
-made from it, so a wrong name is the same one-line :class:`~crm_cosim.errors.FMUError`
+made from it, so a wrong name is the same one-line [`FMUError`][crm_cosim.errors.FMUError]
 whichever runs the FMU, and an isolated plant says it before its worker exists.
 """
 
@@ -35,7 +35,7 @@ class CheckedFMU:
     ``name`` defaults to the model name; ``inputs``/``outputs`` name the variables the
     plant exchanges (default: every scalar Real/Float64 input and output; outputs may also
     be locals and parameters); ``parameters`` sets parameters and start values by name
-    before initialisation.  Raises :class:`~crm_cosim.errors.FMUError` for a kind the FMU
+    before initialisation.  Raises [`FMUError`][crm_cosim.errors.FMUError] for a kind the FMU
     does not offer, a missing binary, an unknown or unusable name and a value of the wrong
     type.
     """

@@ -2,10 +2,10 @@
 it, and removed by a later run when that process is gone.
 
 An FMU plant extracts its FMU into ``<temp>/crm-cosim-fmu-<pid>-<random>``
-(:func:`extraction_folder`).  The plant deletes it when it terminates, and a finaliser
+(`extraction_folder`).  The plant deletes it when it terminates, and a finaliser
 deletes it when the plant is dropped without terminating (an orchestrator never closed) or
 at the interpreter's exit.  A process that is killed (SIGKILL, a crash) runs neither, so
-each new folder first removes the stale ones (:func:`remove_stale_folders`): folders of
+each new folder first removes the stale ones (`remove_stale_folders`): folders of
 this pattern owned by this user whose process no longer exists.  A folder whose process
 lives (or whose number a new process reuses) is left alone.
 """
@@ -67,7 +67,7 @@ def remove_stale_folders(root: str | Path | None = None) -> list[Path]:
 
 def extraction_folder(owner: Any) -> str:
     """A new extraction folder of this process, deleted when ``owner`` (the plant) is
-    garbage-collected or the interpreter exits, unless :func:`release` ran first; the
+    garbage-collected or the interpreter exits, unless `release` ran first; the
     stale folders of processes that are gone are removed first."""
     remove_stale_folders()
     folder = tempfile.mkdtemp(prefix=f"{PREFIX}{os.getpid()}-")

@@ -1,8 +1,8 @@
 """Reading FMUs and what their model description allows.
 
-Reading: :func:`read_fmu` (an ``.fmu`` file or an extracted folder → its model
-description, with one-line errors), :func:`missing_binary`, :func:`describe_fmu` (``crm-cosim
-fmu info``), :func:`start_value_setter` (a scenario value → the FMI setter of its type).
+Reading: `read_fmu` (an ``.fmu`` file or an extracted folder → its model
+description, with one-line errors), `missing_binary`, `describe_fmu` (``crm-cosim
+fmu info``), `start_value_setter` (a scenario value → the FMI setter of its type).
 
 Rules: the one rule for each question a scenario check and a plant both ask (which
 variables can be set before initialisation, which can be read as outputs, which can be

@@ -1,17 +1,17 @@
-"""One FMU instance through FMPy, per FMI version: :class:`FMI2Binding`, :class:`FMI3Binding`.
+"""One FMU instance through FMPy, per FMI version: `FMI2Binding`, `FMI3Binding`.
 
 A binding loads an FMU's library, instantiates it (collecting its log messages for error
 lines), sets start values, initialises it, binds the raw ctypes calls of the per-step path to
 a plant's buffers, and frees it.  Every FMI call that can fail goes through
-:meth:`FMIBinding.guard`, or on the per-step path through a status check, so that a failure is
-one :class:`~crm_cosim.errors.PlantError` line naming the call, its status, the time and the
+`FMIBinding.guard`, or on the per-step path through a status check, so that a failure is
+one [`PlantError`][crm_cosim.errors.PlantError] line naming the call, its status, the time and the
 FMU's last message.  The two versions differ in their calls only; the plants
-(:mod:`crm_cosim.cosim.fmu_plant`) do not know which one they hold.
+(`crm_cosim.cosim.fmu_plant`) do not know which one they hold.
 
-Values travel in :class:`~crm_cosim.cosim.fmi_values.ValueBlock` objects, one per FMI type;
-each binding has a table of the types it exchanges (:attr:`FMIBinding.TYPES`: the type's
+Values travel in `ValueBlock` objects, one per FMI type;
+each binding has a table of the types it exchanges (`FMIBinding.TYPES`: the type's
 ctypes type and its FMI set/get functions); today Real (FMI 2) and Float64 (FMI 3), the
-types :mod:`crm_cosim.cosim.fmi` lets a plant exchange.
+types `crm_cosim.cosim.fmi` lets a plant exchange.
 """
 
 from __future__ import annotations
@@ -49,9 +49,9 @@ _ABANDONED: list[Any] = []
 class FMIBinding:
     """One FMU instance through FMPy (the version's calls are the subclasses').
 
-    Made before the FMU is loaded (its :class:`ValueBlock` objects exist from the start);
-    :meth:`load` loads and instantiates, :meth:`initialize` initialises, :meth:`bind`
-    pre-binds the raw calls, :meth:`release` frees everything.  ``kind`` is ``"cs"`` or
+    Made before the FMU is loaded (its `ValueBlock` objects exist from the start);
+    `load` loads and instantiates, `initialize` initialises, `bind`
+    pre-binds the raw calls, `release` frees everything.  ``kind`` is ``"cs"`` or
     ``"me"``; ``name`` the plant's (the instance name and the error lines').
     """
 
@@ -79,7 +79,7 @@ class FMIBinding:
 
     @classmethod
     def block(cls, references: Sequence[int], type_name: str | None = None) -> ValueBlock:
-        """A :class:`ValueBlock` of ``type_name`` (default: the floating-point type)."""
+        """A `ValueBlock` of ``type_name`` (default: the floating-point type)."""
         return ValueBlock(cls.TYPES[type_name or cls.REAL], references)
 
     # -- errors ------------------------------------------------------------------------
@@ -96,7 +96,7 @@ class FMIBinding:
         return error
 
     def guard(self, call: str, t: float, function: Any, *args: Any) -> Any:
-        """``function(*args)`` (an FMPy call), its failure as :meth:`fail`'s line."""
+        """``function(*args)`` (an FMPy call), its failure as `fail`'s line."""
         from fmpy.fmi1 import FMICallException
 
         try:
@@ -261,11 +261,11 @@ class FMIBinding:
         return self._state_call(0, t)
 
     def set_state(self, state: Any, t: float) -> None:
-        """Restore a snapshot from :meth:`get_state`."""
+        """Restore a snapshot from `get_state`."""
         self._state_call(1, t, state)
 
     def free_state(self, state: Any, t: float) -> None:
-        """Release a snapshot from :meth:`get_state`."""
+        """Release a snapshot from `get_state`."""
         self._state_call(2, t, state)
 
     def serialize_state(self, state: Any, t: float) -> bytes:
@@ -273,7 +273,7 @@ class FMIBinding:
         return bytes(self._state_call(3, t, state))
 
     def deserialize_state(self, data: bytes, t: float) -> Any:
-        """A snapshot from the bytes of :meth:`serialize_state`."""
+        """A snapshot from the bytes of `serialize_state`."""
         return self._state_call(4, t, bytes(data))
 
     # -- Model Exchange ----------------------------------------------------------------
@@ -445,7 +445,7 @@ class FMI3Binding(FMIBinding):
     def co_simulation_step(self, inputs: ValueBlock, outputs: ValueBlock
                            ) -> Callable[[float, float], None]:
         """fmi3SetFloat64, fmi3DoStep, fmi3GetFloat64 on pre-bound buffers; a step whose
-        FMU asks to terminate raises :class:`~crm_cosim.cosim.plant.PlantTerminated`, one
+        FMU asks to terminate raises `PlantTerminated`, one
         that ends early otherwise is an error (see the base)."""
         component, set_real, get_real = self._component, inputs.raw_set, outputs.raw_get
         do_step = self._dll.fmi3DoStep

@@ -1,5 +1,5 @@
-"""How an FMU's values travel: :class:`ValueType`, one entry of a binding's type table, and
-:class:`ValueBlock`, the value references of variables of one type with one ctypes buffer
+"""How an FMU's values travel: `ValueType`, one entry of a binding's type table, and
+`ValueBlock`, the value references of variables of one type with one ctypes buffer
 of that type, on which a plant's ``inputs``/``outputs`` arrays are views (so the FMI calls
 read and write the plant's arrays directly, allocating nothing)."""
 
@@ -28,8 +28,8 @@ class ValueType:
 
 class ValueBlock:
     """The value references of variables of one FMI type and one ctypes buffer of that
-    type; :attr:`values` is a NumPy view on the buffer (a plant's ``inputs`` or
-    ``outputs``).  :meth:`FMIBinding.bind` attaches the raw set/get calls."""
+    type; `values` is a NumPy view on the buffer (a plant's ``inputs`` or
+    ``outputs``).  `FMIBinding.bind` attaches the raw set/get calls."""
 
     def __init__(self, value_type: ValueType, references: Sequence[int]) -> None:
         self.type = value_type

@@ -1,4 +1,4 @@
-"""An FMU's log messages: the :class:`LogCollector` each binding keeps for its error lines,
+"""An FMU's log messages: the `LogCollector` each binding keeps for its error lines,
 and the one FMI 2 logger of the process that hands every message to its instance's
 collector."""
 

@@ -1,22 +1,24 @@
-"""FMUs as plants, through FMPy: :func:`open_fmu_plant` and the plants it makes.
+"""FMUs as plants, through FMPy: [`open_fmu_plant`][crm_cosim.cosim.fmu_plant.open_fmu_plant] and
+the plants it makes.
 
-:func:`open_fmu_plant` reads and checks an FMU (FMI 2.0 or 3.0) for a plant
-(:class:`~crm_cosim.cosim.checked_fmu.CheckedFMU`) and, from its
-:class:`~crm_cosim.cosim.settings.FMUSettings`, makes one of three plants, each a
-:class:`~crm_cosim.cosim.plant.Plant` the orchestrator steps alike:
+[`open_fmu_plant`][crm_cosim.cosim.fmu_plant.open_fmu_plant] reads and checks an FMU (FMI 2.0 or
+3.0) for a plant (`CheckedFMU`) and, from its
+[`FMUSettings`][crm_cosim.cosim.settings.FMUSettings], makes one of three plants, each a
+`Plant` the orchestrator steps alike:
 
-* :class:`CoSimulationPlant` (``kind = "cs"``): the FMU steps itself;
-* :class:`ModelExchangePlant` (``kind = "me"``): the plant integrates the FMU between
+* `CoSimulationPlant` (``kind = "cs"``): the FMU steps itself;
+* `ModelExchangePlant` (``kind = "me"``): the plant integrates the FMU between
   communication points with the inputs held, by an
-  :class:`~crm_cosim.cosim.integrators.Integrator` (CVODE, RK4 or your own), and handles
+  [`Integrator`][crm_cosim.cosim.integrators.Integrator] (CVODE, RK4 or your own), and handles
   its time, state and step events;
-* :class:`~crm_cosim.cosim.isolated_plant.IsolatedPlant` (``isolation = "process"``): either
+* [`IsolatedPlant`][crm_cosim.cosim.isolated_plant.IsolatedPlant] (``isolation = "process"``):
+either
   of the two, in a worker process of its own.
 
-The first two load the FMU into this process (:class:`FMUPlant` is their common part) and
-speak to it through a binding of its FMI version (:mod:`crm_cosim.cosim.fmi_binding`).
-Their ``inputs``/``outputs`` arrays are views on the ctypes buffers the FMI calls read and
-write, so stepping allocates nothing.
+The first two load the FMU into this process ([`FMUPlant`][crm_cosim.cosim.fmu_plant.FMUPlant] is
+their common part) and speak to it through a binding of its FMI version
+(`crm_cosim.cosim.fmi_binding`). Their ``inputs``/``outputs`` arrays are views on the ctypes buffers
+the FMI calls read and write, so stepping allocates nothing.
 """
 
 from __future__ import annotations
@@ -51,16 +53,16 @@ def open_fmu_plant(path: str | Path, name: str | None = None, *,
     orchestrator drives and reads (default: every scalar Real/Float64 input and output;
     outputs may also name locals and parameters); ``parameters`` sets parameters and start
     values by name before initialisation.  How it runs is ``settings`` (an
-    :class:`~crm_cosim.cosim.settings.FMUSettings`, e.g. a scenario's plant table), with
+    [`FMUSettings`][crm_cosim.cosim.settings.FMUSettings], e.g. a scenario's plant table), with
     ``options``, its fields by name, over them: ``kind="me"``,
     ``integrator=RK4(step=1e-3)``, ``isolation="process"``, ``step_timeout=60.0``, ...
 
-    Returns a :class:`CoSimulationPlant` or a :class:`ModelExchangePlant` in this
-    process, or an :class:`~crm_cosim.cosim.isolated_plant.IsolatedPlant` running either in
+    Returns a `CoSimulationPlant` or a `ModelExchangePlant` in this
+    process, or an [`IsolatedPlant`][crm_cosim.cosim.isolated_plant.IsolatedPlant] running either in
     a worker process.  A missing or unreadable FMU, a kind it does not offer, a missing
     binary, an unknown name and a refused setting raise
-    :class:`~crm_cosim.errors.FMUError`; failing FMI calls during a run raise
-    :class:`~crm_cosim.errors.PlantError`, and so do the crash, exit or hang of an
+    [`FMUError`][crm_cosim.errors.FMUError]; failing FMI calls during a run raise
+    [`PlantError`][crm_cosim.errors.PlantError], and so do the crash, exit or hang of an
     isolated FMU.
     """
     fmu, description = fmi.read_fmu(path)
@@ -76,14 +78,23 @@ def open_fmu_plant(path: str | Path, name: str | None = None, *,
 
 
 class FMUPlant(Plant):
-    """An FMU loaded into this process (the part common to :class:`CoSimulationPlant` and
-    :class:`ModelExchangePlant`; made by :func:`open_fmu_plant`).
+    """An FMU loaded into this process (the part common to `CoSimulationPlant` and
+    `ModelExchangePlant`; made by [`open_fmu_plant`][crm_cosim.cosim.fmu_plant.open_fmu_plant]).
 
-    :meth:`initialize` extracts the FMU (into :attr:`extract_to`, default a fresh
-    temporary folder), loads, instantiates and initialises it; :meth:`terminate` frees it
-    and deletes the extracted files.  FMU states (needs ``canGetAndSetFMUstate``):
-    :meth:`get_state`, :meth:`set_state`, :meth:`free_state`, and as bytes
-    (``canSerializeFMUstate``) :meth:`serialize_state`, :meth:`deserialize_state`.
+    [`initialize`][crm_cosim.cosim.fmu_plant.FMUPlant.initialize] extracts the FMU (into
+    `extract_to`, default a fresh temporary folder), loads, instantiates and initialises it;
+    [`terminate`][crm_cosim.cosim.fmu_plant.FMUPlant.terminate] frees it and deletes the extracted
+    files.  FMU states (needs ``canGetAndSetFMUstate``):
+    [`get_state`][crm_cosim.cosim.fmu_plant.FMUPlant.get_state],
+    [`set_state`][crm_cosim.cosim.fmu_plant.FMUPlant.set_state],
+    [`free_state`][crm_cosim.cosim.fmu_plant.FMUPlant.free_state], and as bytes
+    (``canSerializeFMUstate``)
+    [`serialize_state`][crm_cosim.cosim.fmu_plant.FMUPlant.serialize_state],
+    [`deserialize_state`][crm_cosim.cosim.fmu_plant.FMUPlant.deserialize_state].
+
+    Args:
+        checked: the FMU with its model description, settings and variables already checked
+            (what [`open_fmu_plant`][crm_cosim.cosim.fmu_plant.open_fmu_plant] makes first).
     """
 
     def __init__(self, checked: CheckedFMU) -> None:
@@ -109,15 +120,17 @@ class FMUPlant(Plant):
         self.inputs[:] = checked.input_starts()
         self._n_in, self._n_out = len(self.inputs), len(self.outputs)
         self._unzip_dir: str | None = None
-        #: where :meth:`initialize` extracts the FMU (``None``: a fresh temporary folder)
+        #: where [`initialize`][crm_cosim.cosim.fmu_plant.FMUPlant.initialize] extracts the FMU
+        #: (``None``: a fresh temporary folder)
         self.extract_to: str | None = None
         self._time = 0.0
         self._initialized = False
 
     @property
     def unzip_dir(self) -> str | None:
-        """The folder the FMU runs from (``None`` before :meth:`initialize` and after
-        :meth:`terminate`)."""
+        """The folder the FMU runs from (``None`` before
+        [`initialize`][crm_cosim.cosim.fmu_plant.FMUPlant.initialize] and after
+        [`terminate`][crm_cosim.cosim.fmu_plant.FMUPlant.terminate])."""
         return self._unzip_dir
 
     @property
@@ -186,7 +199,8 @@ class FMUPlant(Plant):
     # -- FMU state (for look-ahead by controllers) --------------------------------------
 
     def get_state(self) -> Any:
-        """Snapshot of the FMU state; free it with :meth:`free_state`."""
+        """Snapshot of the FMU state; free it with
+        [`free_state`][crm_cosim.cosim.fmu_plant.FMUPlant.free_state]."""
         if self.binding.fmu is None:
             raise self._not_initialised()
         return self.binding.get_state(self._time)
@@ -204,18 +218,20 @@ class FMUPlant(Plant):
         """What the kind must redo after an FMU state was restored at ``t``."""
 
     def free_state(self, state: Any) -> None:
-        """Release a snapshot from :meth:`get_state`."""
+        """Release a snapshot from [`get_state`][crm_cosim.cosim.fmu_plant.FMUPlant.get_state]."""
         self.binding.free_state(state, self._time)
 
     def serialize_state(self, state: Any) -> bytes:
-        """A snapshot from :meth:`get_state` as bytes: it can be kept, sent elsewhere and
-        restored with :meth:`deserialize_state`."""
+        """A snapshot from [`get_state`][crm_cosim.cosim.fmu_plant.FMUPlant.get_state] as bytes: it
+        can be kept, sent elsewhere and restored with
+        [`deserialize_state`][crm_cosim.cosim.fmu_plant.FMUPlant.deserialize_state]."""
         return self.binding.serialize_state(state, self._time)
 
     def deserialize_state(self, data: bytes) -> Any:
-        """A snapshot (as from :meth:`get_state`) from the bytes of
-        :meth:`serialize_state`; restore it with :meth:`set_state`, free it with
-        :meth:`free_state`."""
+        """A snapshot (as from [`get_state`][crm_cosim.cosim.fmu_plant.FMUPlant.get_state]) from the
+        bytes of [`serialize_state`][crm_cosim.cosim.fmu_plant.FMUPlant.serialize_state]; restore it
+        with [`set_state`][crm_cosim.cosim.fmu_plant.FMUPlant.set_state], free it with
+        [`free_state`][crm_cosim.cosim.fmu_plant.FMUPlant.free_state]."""
         return self.binding.deserialize_state(data, self._time)
 
 
@@ -228,20 +244,21 @@ class CoSimulationPlant(FMUPlant):
         self.step = self.binding.co_simulation_step(self._input_block, self._output_block)
 
     def step(self, t: float, h: float) -> None:
-        """One communication step (this method only runs before :meth:`initialize` or
-        after :meth:`terminate`, and says so)."""
+        """One communication step (this method only runs before
+        [`initialize`][crm_cosim.cosim.fmu_plant.FMUPlant.initialize] or after
+        [`terminate`][crm_cosim.cosim.fmu_plant.FMUPlant.terminate], and says so)."""
         raise self._not_initialised()
 
 
 class ModelExchangePlant(FMUPlant):
     """A Model Exchange FMU in this process, integrated between communication points with
-    the inputs held constant by its :attr:`integrator` (a copy of the settings'; see
-    :mod:`crm_cosim.cosim.integrators`).
+    the inputs held constant by its `integrator` (a copy of the settings'; see
+    `crm_cosim.cosim.integrators`).
 
     Time events (``nextEventTime``) end an integration interval exactly; state events (an
     integrator's) and step events (``completedIntegratorStep``) are handled in event mode
     at the time reached; an FMU that asks to terminate (``terminateSimulation``) raises
-    :class:`~crm_cosim.cosim.plant.PlantTerminated` with the outputs at that time.  The
+    `PlantTerminated` with the outputs at that time.  The
     integrator is restarted after every event, when an input changed and when an FMU
     state is restored.
     """
@@ -268,7 +285,7 @@ class ModelExchangePlant(FMUPlant):
 
     def step(self, t: float, h: float) -> None:
         """One communication step from ``t``: integrate to ``t + h`` with the current
-        :attr:`inputs` held."""
+        `inputs` held."""
         if self.binding.fmu is None:
             raise self._not_initialised()
         if self._n_in:

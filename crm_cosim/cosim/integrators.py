@@ -1,22 +1,25 @@
-"""Integrators of Model Exchange FMUs: the :class:`Integrator` base, :class:`CVode`, :class:`RK4`.
+"""Integrators of Model Exchange FMUs: the [`Integrator`][crm_cosim.cosim.integrators.Integrator]
+base, [`CVode`][crm_cosim.cosim.integrators.CVode], [`RK4`][crm_cosim.cosim.integrators.RK4].
 
-A Model Exchange plant (:class:`~crm_cosim.cosim.fmu_plant.ModelExchangePlant`) integrates
+A Model Exchange plant (`ModelExchangePlant`) integrates
 its FMU between communication points with the inputs held constant.  It owns the event
 handling (time events end an interval exactly, state and step events are iterated in event
 mode, ``terminateSimulation`` is honoured) and hands the integration itself to an
-:class:`Integrator`:
+[`Integrator`][crm_cosim.cosim.integrators.Integrator]:
 
-* :class:`CVode` (``integrator = "cvode"``): SUNDIALS CVODE (BDF, as shipped with FMPy),
+* [`CVode`][crm_cosim.cosim.integrators.CVode] (``integrator = "cvode"``): SUNDIALS CVODE (BDF, as
+shipped with FMPy),
   relative tolerance ``tolerance``, state events located by CVODE's root finding;
-* :class:`RK4` (``integrator = "rk4"``): classical fixed-step RK4 with step ``step``
+* [`RK4`][crm_cosim.cosim.integrators.RK4] (``integrator = "rk4"``): classical fixed-step RK4 with
+step ``step``
   (default: the interval); event indicators are checked after each RK4 step and an event
   is handled at the end of the step in which an indicator changed sign (no root location).
 
-An integrator of your own subclasses :class:`Integrator` and implements
-:meth:`~Integrator.advance` on the :class:`ContinuousStates` it is given at
-:meth:`~Integrator.start`; pass it as ``integrator=`` to
-:func:`~crm_cosim.cosim.fmu_plant.open_fmu_plant` (each plant works on its own deep copy).
-An isolated plant pickles it to its worker, so its class must be importable there (defined
+An integrator of your own subclasses [`Integrator`][crm_cosim.cosim.integrators.Integrator] and
+implements [`advance`][crm_cosim.cosim.integrators.Integrator.advance] on the `ContinuousStates` it
+is given at [`start`][crm_cosim.cosim.integrators.Integrator.start]; pass it as ``integrator=`` to
+[`open_fmu_plant`][crm_cosim.cosim.fmu_plant.open_fmu_plant] (each plant works on its own deep
+copy). An isolated plant pickles it to its worker, so its class must be importable there (defined
 in a module, not in ``__main__`` of an interactive session).
 """
 
@@ -48,10 +51,10 @@ class RawCalls(NamedTuple):
 class ContinuousStates:
     """The continuous-time side of a Model Exchange FMU, as an integrator sees it.
 
-    :attr:`x`, :attr:`dx` and :attr:`z` are NumPy views on the buffers of the continuous
+    `x`, `dx` and `z` are NumPy views on the buffers of the continuous
     states, their derivatives and the event indicators (``nx``, ``nx`` and ``nz`` values);
     the methods move values between them and the FMU, each failure a one-line
-    :class:`~crm_cosim.errors.PlantError` at :attr:`time` (the time last set).  :attr:`raw`
+    [`PlantError`][crm_cosim.errors.PlantError] at `time` (the time last set).  `raw`
     holds FMPy's calls themselves, for integrators that call back from C (CVODE).
     """
 
@@ -77,22 +80,22 @@ class ContinuousStates:
         self.time = t
 
     def set_states(self) -> None:
-        """Write :attr:`x` into the FMU's continuous states."""
+        """Write `x` into the FMU's continuous states."""
         self._guard("setContinuousStates", self.time, self.raw.set_states, self.x_buffer,
                     self.nx)
 
     def get_states(self) -> None:
-        """Read the FMU's continuous states into :attr:`x`."""
+        """Read the FMU's continuous states into `x`."""
         self._guard("getContinuousStates", self.time, self.raw.get_states, self.x_buffer,
                     self.nx)
 
     def derivatives(self) -> None:
-        """Read the derivatives at the FMU's time and states into :attr:`dx`."""
+        """Read the derivatives at the FMU's time and states into `dx`."""
         self._guard("getDerivatives", self.time, self.raw.get_derivatives, self.dx_buffer,
                     self.nx)
 
     def event_indicators(self) -> None:
-        """Read the event indicators into :attr:`z`."""
+        """Read the event indicators into `z`."""
         self._guard("getEventIndicators", self.time, self.raw.get_event_indicators,
                     self.z_buffer, self.nz)
 
@@ -104,16 +107,18 @@ class ContinuousStates:
 class Integrator(ABC):
     """How a Model Exchange FMU is integrated over one interval with its inputs held.
 
-    The plant calls :meth:`start` once, after initialisation, then :meth:`advance` for each
-    interval between communication points and events, and :meth:`restart` whenever the
-    states or the inputs changed discontinuously (an event, a restored FMU state, a new
-    input value).  ``label`` names it in the plant's description.
+    The plant calls [`start`][crm_cosim.cosim.integrators.Integrator.start] once, after
+    initialisation, then [`advance`][crm_cosim.cosim.integrators.Integrator.advance] for each
+    interval between communication points and events, and
+    [`restart`][crm_cosim.cosim.integrators.Integrator.restart] whenever the states or the inputs
+    changed discontinuously (an event, a restored FMU state, a new input value).  ``label`` names it
+    in the plant's description.
     """
 
     label: ClassVar[str] = "custom"
 
     def start(self, system: ContinuousStates, t: float) -> None:
-        """Begin at ``t`` on ``system``, whose :attr:`~ContinuousStates.x` holds the
+        """Begin at ``t`` on ``system``, whose `x` holds the
         initial states (the default keeps ``system`` as ``self.system``)."""
         self.system = system
 
@@ -131,8 +136,15 @@ class Integrator(ABC):
 class CVode(Integrator):
     """SUNDIALS CVODE (BDF) as shipped with FMPy: relative tolerance ``tolerance``
     (absolute: ``tolerance`` × the states' nominal values), state events located by its
-    root finding, re-initialised at every :meth:`restart` (CVODE integrates past the
-    output time internally, so a changed input would otherwise act too early)."""
+    root finding, re-initialised at every [`restart`][crm_cosim.cosim.integrators.CVode.restart]
+    (CVODE integrates past the output time internally, so a changed input would otherwise act too
+    early).
+
+    Args:
+        tolerance: relative tolerance (> 0); the absolute tolerance is ``tolerance`` times the
+            states' nominal values.
+        max_steps: most internal steps CVODE may take to reach one output time.
+    """
 
     label = "cvode"
 
@@ -184,7 +196,11 @@ class CVode(Integrator):
 class RK4(Integrator):
     """Classical fixed-step RK4: ``step`` (default ``None``: one step per interval), the
     interval divided into equal steps no longer than ``step``; after each step the event
-    indicators are read and the interval ends when one changed sign."""
+    indicators are read and the interval ends when one changed sign.
+
+    Args:
+        step: the longest step (> 0); ``None``: one step per communication interval.
+    """
 
     label = "rk4"
 

@@ -1,10 +1,11 @@
-"""An FMU plant in a worker process of its own: :class:`IsolatedPlant`.
+"""An FMU plant in a worker process of its own:
+[`IsolatedPlant`][crm_cosim.cosim.isolated_plant.IsolatedPlant].
 
-Made by :func:`~crm_cosim.cosim.fmu_plant.open_fmu_plant` for ``isolation = "process"``.
+Made by [`open_fmu_plant`][crm_cosim.cosim.fmu_plant.open_fmu_plant] for ``isolation = "process"``.
 Its ``inputs`` and ``outputs`` are views on the block of memory it shares with its worker
-(:mod:`crm_cosim.cosim.isolation`); the worker (:mod:`crm_cosim.cosim.worker`) makes the
+(`crm_cosim.cosim.isolation`); the worker (`crm_cosim.cosim.worker`) makes the
 in-process plant from the same FMU and settings and steps it.  A crash, an ``exit()`` or a
-hang of the FMU is then a :class:`~crm_cosim.errors.PlantError` here, not the end of this
+hang of the FMU is then a [`PlantError`][crm_cosim.errors.PlantError] here, not the end of this
 process.
 """
 
@@ -21,17 +22,23 @@ from crm_cosim.errors import PlantError
 
 class IsolatedPlant(Plant):
     """An FMU plant stepped in a worker process, value for value what it would be in this
-    one (the worker runs the same :func:`~crm_cosim.cosim.fmu_plant.open_fmu_plant` with
+    one (the worker runs the same [`open_fmu_plant`][crm_cosim.cosim.fmu_plant.open_fmu_plant] with
     ``isolation = "none"``).
 
     Everything the FMU's model description decides was checked here (``checked``), so an
-    unknown name is an error before any worker exists.  :meth:`initialize` starts the
-    worker (the FMU is extracted into a folder made here, which goes even when the worker
-    crashes; :mod:`crm_cosim.cosim.extraction`); a step that takes longer than the
-    settings' ``step_timeout``, or a start and initialisation longer than their
-    ``init_timeout``, kills it.  FMU
-    states are numbers the worker keeps (:meth:`get_state`, ...); their bytes
-    (:meth:`serialize_state`) restore in an in-process plant too.
+    unknown name is an error before any worker exists.
+    [`initialize`][crm_cosim.cosim.isolated_plant.IsolatedPlant.initialize] starts the worker (the
+    FMU is extracted into a folder made here, which goes even when the worker crashes;
+    `crm_cosim.cosim.extraction`); a step that takes longer than the settings' ``step_timeout``, or
+    a start and initialisation longer than their ``init_timeout``, kills it.  FMU
+    states are numbers the worker keeps
+    ([`get_state`][crm_cosim.cosim.isolated_plant.IsolatedPlant.get_state], ...); their bytes
+    ([`serialize_state`][crm_cosim.cosim.isolated_plant.IsolatedPlant.serialize_state]) restore in
+    an in-process plant too.
+
+    Args:
+        checked: the FMU with its model description, settings and variables already checked
+            (what [`open_fmu_plant`][crm_cosim.cosim.fmu_plant.open_fmu_plant] makes first).
     """
 
     def __init__(self, checked: CheckedFMU) -> None:
@@ -55,14 +62,17 @@ class IsolatedPlant(Plant):
 
     @property
     def worker_pid(self) -> int | None:
-        """The process id of the worker (``None`` before :meth:`initialize`; the last one's
+        """The process id of the worker (``None`` before
+        [`initialize`][crm_cosim.cosim.isolated_plant.IsolatedPlant.initialize]; the last one's
         after it ended)."""
         return self._channel.pid
 
     @property
     def unzip_dir(self) -> str | None:
-        """The folder the worker extracts the FMU into (``None`` before :meth:`initialize`,
-        after :meth:`terminate`, and for an FMU that is a folder already)."""
+        """The folder the worker extracts the FMU into (``None`` before
+        [`initialize`][crm_cosim.cosim.isolated_plant.IsolatedPlant.initialize], after
+        [`terminate`][crm_cosim.cosim.isolated_plant.IsolatedPlant.terminate], and for an FMU that
+        is a folder already)."""
         return self._unzip_dir
 
     def initialize(self, t_start: float) -> None:
@@ -79,8 +89,9 @@ class IsolatedPlant(Plant):
         self._channel.start(spec, self.inputs.tolist(), self._unzip_dir, t_start)
 
     def step(self, t: float, h: float) -> None:
-        """One communication step (this method only runs before :meth:`initialize` or
-        after :meth:`terminate`, and says so)."""
+        """One communication step (this method only runs before
+        [`initialize`][crm_cosim.cosim.isolated_plant.IsolatedPlant.initialize] or after
+        [`terminate`][crm_cosim.cosim.isolated_plant.IsolatedPlant.terminate], and says so)."""
         raise PlantError(f"plant {self.name!r} is not initialised (or already terminated)")
 
     def terminate(self) -> None:
@@ -97,7 +108,7 @@ class IsolatedPlant(Plant):
 
     def get_state(self) -> Any:
         """Snapshot of the FMU state (a number the worker knows); free it with
-        :meth:`free_state`."""
+        [`free_state`][crm_cosim.cosim.isolated_plant.IsolatedPlant.free_state]."""
         return self._channel.call("get_state", t=self._channel.time)
 
     def set_state(self, state: Any, t: float) -> None:
@@ -106,7 +117,8 @@ class IsolatedPlant(Plant):
         self._channel.time = t
 
     def free_state(self, state: Any) -> None:
-        """Release a snapshot from :meth:`get_state`."""
+        """Release a snapshot from
+        [`get_state`][crm_cosim.cosim.isolated_plant.IsolatedPlant.get_state]."""
         self._channel.call("free_state", state, t=self._channel.time)
 
     def serialize_state(self, state: Any) -> bytes:
@@ -114,5 +126,6 @@ class IsolatedPlant(Plant):
         return self._channel.call("serialize_state", state, t=self._channel.time)
 
     def deserialize_state(self, data: bytes) -> Any:
-        """A snapshot from the bytes of :meth:`serialize_state`."""
+        """A snapshot from the bytes of
+        [`serialize_state`][crm_cosim.cosim.isolated_plant.IsolatedPlant.serialize_state]."""
         return self._channel.call("deserialize_state", bytes(data), t=self._channel.time)

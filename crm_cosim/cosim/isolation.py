@@ -1,6 +1,6 @@
 """An FMU in its own process: the channel between a plant and its worker process.
 
-With ``isolation = "process"`` an :class:`~crm_cosim.cosim.isolated_plant.IsolatedPlant`
+With ``isolation = "process"`` an [`IsolatedPlant`][crm_cosim.cosim.isolated_plant.IsolatedPlant]
 has its FMU loaded and stepped in a worker (``python -m crm_cosim.cosim.worker``), so an FMU
 that aborts, segfaults, calls ``exit()`` or hangs ends the run with one line, not the
 process.
@@ -127,7 +127,7 @@ def read_frame(fd: int) -> tuple[bool, Any]:
 
 def error_payload(error: BaseException) -> tuple[str, str, Any]:
     """What crosses the channel of an error raised in the worker (a plant's
-    :class:`~crm_cosim.cosim.plant.PlantTerminated` signal with its time and reason)."""
+    `PlantTerminated` signal with its time and reason)."""
     if isinstance(error, PlantTerminated):
         return "PlantTerminated", error.reason, (error.plant, error.t)
     name = type(error).__name__ if isinstance(error, errors.CrmCosimError) else ""
@@ -181,14 +181,14 @@ class WorkerChannel:
     @property
     def pid(self) -> int | None:
         """The process id of the worker (the last one, also after it ended; ``None``
-        before :meth:`start`)."""
+        before `start`)."""
         return self._pid
 
     def start(self, spec: dict[str, Any], inputs: list[float], extract_to: str | None,
               t_start: float) -> None:
         """Start the worker, have it make the plant from ``spec`` (keyword arguments of
-        :func:`~crm_cosim.cosim.fmu_plant.open_fmu_plant`), set its ``inputs``, extract the
-        FMU into ``extract_to`` and initialise it at ``t_start``."""
+        [`open_fmu_plant`][crm_cosim.cosim.fmu_plant.open_fmu_plant]), set its ``inputs``, extract
+        the FMU into ``extract_to`` and initialise it at ``t_start``."""
         if self._process is not None:
             raise PlantError(f"{self.label} already has a worker")
         self.time = t_start

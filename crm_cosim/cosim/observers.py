@@ -32,7 +32,7 @@ class Trajectory:
 class TrajectoryRecorder(Observer):
     """Keeps every step of every plant in memory (numpy blocks that grow by doubling).
 
-    ``trajectory(plant, phase=None)`` returns a :class:`Trajectory` of all steps, or of one
+    ``trajectory(plant, phase=None)`` returns a `Trajectory` of all steps, or of one
     phase's steps (times ``t0 + h, ..., t_end``).
     """
 

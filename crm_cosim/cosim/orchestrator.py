@@ -8,13 +8,14 @@ Per communication step ``t -> t + h``:
 3. every plant does one step with its inputs held; outputs are checked for NaN/Inf;
 4. observers get ``on_step`` per plant, then the stop flag is checked.
 
-Named phases (:meth:`Orchestrator.run_phase`) run one after another on the same plant
-state.  A plant that ends the simulation itself (an FMU that asks to terminate: it raises
-:class:`~crm_cosim.cosim.plant.PlantTerminated`) ends the run there, as a normal end: the
-phase ends at that time, :attr:`Orchestrator.termination` says who and why (an ``info``
-event too), and later phases are not run (:meth:`Orchestrator.skip_phase`).  Whatever
-happens, :meth:`Orchestrator.close` (also the context manager's exit) calls ``on_end``
-on every observer exactly once; a failed run closes itself.
+Named phases ([`Orchestrator.run_phase`][crm_cosim.cosim.orchestrator.Orchestrator.run_phase]) run
+one after another on the same plant state.  A plant that ends the simulation itself (an FMU that
+asks to terminate: it raises `PlantTerminated`) ends the run there, as a normal end: the
+phase ends at that time, `Orchestrator.termination` says who and why (an ``info``
+event too), and later phases are not run
+([`Orchestrator.skip_phase`][crm_cosim.cosim.orchestrator.Orchestrator.skip_phase]).  Whatever
+happens, [`Orchestrator.close`][crm_cosim.cosim.orchestrator.Orchestrator.close] (also the context
+manager's exit) calls ``on_end`` on every observer exactly once; a failed run closes itself.
 """
 
 from __future__ import annotations
@@ -62,7 +63,7 @@ class PhaseResult:
 
 
 class _Context:
-    """The :class:`~crm_cosim.cosim.protocols.RunContext` handed to controllers."""
+    """The `RunContext` handed to controllers."""
 
     def __init__(self, orchestrator: Orchestrator) -> None:
         self._orchestrator = orchestrator
@@ -82,12 +83,18 @@ class _Context:
 class Orchestrator:
     """Steps several plants in lockstep with a fixed communication step.
 
-    ``plants`` is a sequence of :class:`~crm_cosim.cosim.plant.Plant` (names must be
-    unique) stepped in the given order; ``connections`` maps ``"plant.output"`` to
-    ``"plant.input"`` (a mapping source→destination or a sequence of pairs); outputs are
-    copied at the start of every step (a one-step delay in feedback loops, as usual in
-    Jacobi-type co-simulation).  ``observers`` receive every hook of
-    :class:`~crm_cosim.cosim.protocols.Observer`.
+    Outputs are copied to the inputs they are connected to at the start of every step (a
+    one-step delay in feedback loops, as usual in Jacobi-type co-simulation).
+
+    Args:
+        plants: the plants (``Plant`` objects, names unique), stepped in this order; one plant
+            alone is accepted too.
+        step_size: the communication step in seconds (> 0; a multiple of every plant's
+            required step).
+        connections: ``"plant.output"`` to ``"plant.input"``: a mapping source→destination or a
+            sequence of pairs; an input is driven by one output at most.
+        observers: objects that receive every hook of ``Observer`` (start, step, phase, end).
+        t_start: the time of the first step.
     """
 
     def __init__(self, plants: Sequence[Plant] | Plant, step_size: float,
@@ -162,12 +169,12 @@ class Orchestrator:
 
     def request_stop(self) -> None:
         """Ask the run to stop at the next step (safe from signal handlers and threads):
-        the phase then ends with :class:`~crm_cosim.errors.RunInterrupted`."""
+        the phase then ends with [`RunInterrupted`][crm_cosim.errors.RunInterrupted]."""
         self._stop_requested = True
 
     def start(self) -> None:
         """Initialise the plants at ``t_start`` and call ``on_start``; done by the first
-        :meth:`run_phase` if not called before."""
+        [`run_phase`][crm_cosim.cosim.orchestrator.Orchestrator.run_phase] if not called before."""
         if self._closed:
             raise UsageError("the orchestrator is closed")
         if self._started:
@@ -233,7 +240,8 @@ class Orchestrator:
 
     def skip_phase(self, name: str) -> PhaseResult:
         """Report phase ``name`` as not run because a plant ended the run (an ``info``
-        event); what :meth:`run_phase` does then."""
+        event); what [`run_phase`][crm_cosim.cosim.orchestrator.Orchestrator.run_phase] does
+        then."""
         if self.termination is None:
             raise UsageError(f"phase {name!r} can only be skipped after a plant ended the run")
         line = str(self.termination)

@@ -1,11 +1,11 @@
 """The plant protocol the orchestrator steps: two float arrays, ``inputs`` (written before
 each step, in the order of ``input_names``) and ``outputs`` (filled by ``initialize`` and
 each ``step``, in the order of ``output_names``), both allocated once.  Implementations:
-the FMU plants :func:`~crm_cosim.cosim.fmu_plant.open_fmu_plant` makes
-(:class:`~crm_cosim.cosim.fmu_plant.CoSimulationPlant`,
-:class:`~crm_cosim.cosim.fmu_plant.ModelExchangePlant`,
-:class:`~crm_cosim.cosim.isolated_plant.IsolatedPlant`) and
-:class:`~crm_cosim.cosim.replay_plant.ReplayPlant` (a recorded log, open loop)."""
+the FMU plants [`open_fmu_plant`][crm_cosim.cosim.fmu_plant.open_fmu_plant] makes
+(`CoSimulationPlant`,
+`ModelExchangePlant`,
+[`IsolatedPlant`][crm_cosim.cosim.isolated_plant.IsolatedPlant]) and
+[`ReplayPlant`][crm_cosim.cosim.replay_plant.ReplayPlant] (a recorded log, open loop)."""
 
 from __future__ import annotations
 
@@ -15,17 +15,17 @@ import numpy as np
 
 from crm_cosim.cosim.protocols import PlantInfo
 
-#: the reason of a :class:`PlantTerminated` raised for an FMU that asked to terminate
+#: the reason of a `PlantTerminated` raised for an FMU that asked to terminate
 FMU_TERMINATION = "the FMU requested termination"
 
 
 class PlantTerminated(Exception):  # noqa: N818 (a signal, not an error)
-    """Raised by a plant's :meth:`Plant.initialize` or :meth:`Plant.step` when the plant
+    """Raised by a plant's `Plant.initialize` or `Plant.step` when the plant
     ended the simulation itself (an FMU that asked to terminate): not an error.
 
-    ``t`` is the time the plant reached (its :attr:`Plant.outputs` are those at ``t``) and
+    ``t`` is the time the plant reached (its `Plant.outputs` are those at ``t``) and
     ``reason`` says why.  The orchestrator turns it into the end of the run, completed at
-    that time (:attr:`~crm_cosim.cosim.orchestrator.Orchestrator.termination`).
+    that time (`termination`).
     """
 
     def __init__(self, plant: str, t: float, reason: str) -> None:
@@ -41,9 +41,9 @@ class PlantTerminated(Exception):  # noqa: N818 (a signal, not an error)
 class Plant:
     """A steppable plant: inputs in, outputs out, one communication step at a time.
 
-    Subclasses set :attr:`name`, :attr:`input_names`, :attr:`output_names`,
-    :attr:`description`, allocate :attr:`inputs`/:attr:`outputs`, and implement
-    :meth:`initialize`, :meth:`step` and :meth:`terminate`.  ``required_step`` is a
+    Subclasses set `name`, `input_names`, `output_names`,
+    `description`, allocate `inputs`/`outputs`, and implement
+    `initialize`, `step` and `terminate`.  ``required_step`` is a
     communication step the plant needs (the orchestrator's step must be a multiple of it),
     or ``None``.
     """
@@ -61,12 +61,12 @@ class Plant:
         return PlantInfo(self.name, self.input_names, self.output_names, self.description)
 
     def initialize(self, t_start: float) -> None:
-        """Prepare for stepping from ``t_start`` and fill :attr:`outputs` at ``t_start``."""
+        """Prepare for stepping from ``t_start`` and fill `outputs` at ``t_start``."""
         raise NotImplementedError
 
     def step(self, t: float, h: float) -> None:
-        """Apply :attr:`inputs` over ``[t, t + h]`` and fill :attr:`outputs` at ``t + h``
-        (or raise :class:`PlantTerminated` with the outputs at the time reached)."""
+        """Apply `inputs` over ``[t, t + h]`` and fill `outputs` at ``t + h``
+        (or raise `PlantTerminated` with the outputs at the time reached)."""
         raise NotImplementedError
 
     def terminate(self) -> None:

@@ -3,7 +3,7 @@
 A *controller* is a function of time and measured outputs returning inputs (excitation
 signals, the MPC).  An *observer* receives everything that happens in a run (the MCAP
 recorder, progress bars, metrics).  Controllers never call observers directly: they
-publish through the :class:`RunContext` the orchestrator hands them, and the orchestrator
+publish through the `RunContext` the orchestrator hands them, and the orchestrator
 forwards to every observer.
 """
 
@@ -91,7 +91,7 @@ class Controller(Protocol):
 class Observer:
     """Base observer: every hook is a no-op, override what you need.
 
-    Arrays passed to :meth:`on_step` are owned by the orchestrator and reused between
+    Arrays passed to `on_step` are owned by the orchestrator and reused between
     steps: copy what you keep.
     """
 

@@ -29,7 +29,7 @@ def release_pythonfmu_runtime(library: Any) -> bool:
 
 
 def release_loaded_pythonfmu_runtimes() -> int:
-    """:func:`release_pythonfmu_runtime` for every FMU library still mapped in this process
+    """`release_pythonfmu_runtime` for every FMU library still mapped in this process
     (Linux; e.g. after ``fmpy.simulate_fmu``, which unloads nothing here); returns how many.
 
     Finds them in ``/proc/self/maps`` by their ``binaries/<platform>/`` path and reopens each

@@ -21,6 +21,14 @@ class ReplayPlant(Plant):
     times, whatever the inputs are.  ``inputs`` may name input channels a controller
     writes (they are accepted and observed but have no effect), so that a closed-loop
     pipeline can run against a recording.  Times outside the recording are an error.
+
+    Args:
+        source: the CSV file: a header line, then one row of numbers per sample.
+        name: the plant's name.
+        outputs: the value columns to replay, in this order (default: every column but the
+            time).
+        inputs: names of input channels that are accepted and ignored.
+        time_column: the time column's name (default: the first column).
     """
 
     def __init__(self, source: str | Path, name: str = "replay", *,

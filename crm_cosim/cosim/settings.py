@@ -1,17 +1,18 @@
-"""How an FMU runs as a plant: :class:`FMUSettings`, one object for the scenario and the plant.
+"""How an FMU runs as a plant: [`FMUSettings`][crm_cosim.cosim.settings.FMUSettings], one object for
+the scenario and the plant.
 
-A scenario's ``[[plants]]`` table *is* these settings (:class:`~crm_cosim.scenario.schema.
-PlantSpec` derives from :class:`FMUSettings` and adds what only a scenario knows: the plant's
-name and source, its variables, ``images``), and
-:func:`~crm_cosim.cosim.fmu_plant.open_fmu_plant` takes them as they are: each setting has
-one name, one default, one description and one check, here.  The keys are those of the
-scenario file: ``kind``, ``integrator``, ``tolerance``, ``integrator_step``, ``isolation``,
-``step_timeout``, ``init_timeout``.
+A scenario's ``[[plants]]`` table *is* these settings (`PlantSpec` derives from
+[`FMUSettings`][crm_cosim.cosim.settings.FMUSettings] and adds what only a scenario knows: the
+plant's name and source, its variables, ``images``), and
+[`open_fmu_plant`][crm_cosim.cosim.fmu_plant.open_fmu_plant] takes them as they are: each setting
+has one name, one default, one description and one check, here.  The keys are those of the scenario
+file: ``kind``, ``integrator``, ``tolerance``, ``integrator_step``, ``isolation``, ``step_timeout``,
+``init_timeout``.
 
-In Python, ``integrator`` may also be an :class:`~crm_cosim.cosim.integrators.Integrator`
+In Python, ``integrator`` may also be an [`Integrator`][crm_cosim.cosim.integrators.Integrator]
 object (``RK4(step=1e-3)``, a subclass of your own); the names ``"cvode"`` and ``"rk4"``
 with ``tolerance`` and ``integrator_step`` are the scenario's way of naming the same objects
-(:meth:`FMUSettings.make_integrator`).
+([`FMUSettings.make_integrator`][crm_cosim.cosim.settings.FMUSettings.make_integrator]).
 """
 
 from __future__ import annotations
@@ -44,9 +45,9 @@ _ME_ONLY = ("integrator", "tolerance", "integrator_step")
 class FMUSettings(BaseModel):
     """How an FMU runs as a plant: its kind, its Model Exchange integrator, its process.
 
-    Frozen and checked once, at construction (a :class:`pydantic.ValidationError`;
-    :func:`~crm_cosim.cosim.fmu_plant.open_fmu_plant` turns it into a one-line
-    :class:`~crm_cosim.errors.FMUError`).  Every attribute is documented in its field's
+    Frozen and checked once, at construction (a `pydantic.ValidationError`;
+    [`open_fmu_plant`][crm_cosim.cosim.fmu_plant.open_fmu_plant] turns it into a one-line
+    [`FMUError`][crm_cosim.errors.FMUError]).  Every attribute is documented in its field's
     ``description``, which is also the scenario key reference.
     """
 
@@ -118,22 +119,24 @@ class FMUSettings(BaseModel):
 
     @property
     def timeout_seconds(self) -> float:
-        """``step_timeout``, or its default (:data:`DEFAULT_STEP_TIMEOUT`); ``math.inf``
+        """``step_timeout``, or its default (`DEFAULT_STEP_TIMEOUT`); ``math.inf``
         is no limit."""
         return DEFAULT_STEP_TIMEOUT if self.step_timeout is None else self.step_timeout
 
     @property
     def init_timeout_seconds(self) -> float:
-        """``init_timeout``, or else as generous as a step (:attr:`timeout_seconds`) and
-        at least :data:`DEFAULT_STEP_TIMEOUT` (the start includes the worker's own: a few
-        tenths of a second, more on a loaded machine, whatever the step takes)."""
+        """``init_timeout``, or else as generous as a step
+        ([`timeout_seconds`][crm_cosim.cosim.settings.FMUSettings.timeout_seconds]) and at least
+        `DEFAULT_STEP_TIMEOUT` (the start includes the worker's own: a few tenths of a second, more
+        on a loaded machine, whatever the step takes)."""
         if self.init_timeout is not None:
             return self.init_timeout
         return max(self.timeout_seconds, DEFAULT_STEP_TIMEOUT)
 
     def in_process(self) -> FMUSettings:
         """These settings with ``isolation = "none"`` (what an isolated plant's worker
-        runs), as a plain :class:`FMUSettings` (not a scenario table)."""
+        runs), as a plain [`FMUSettings`][crm_cosim.cosim.settings.FMUSettings] (not a scenario
+        table)."""
         fields = {name: getattr(self, name) for name in FMUSettings.model_fields}
         fields.update(isolation="none", step_timeout=None, init_timeout=None)
         return FMUSettings(**fields)
@@ -153,9 +156,9 @@ _REFUSED = {
 def settings_from(settings: FMUSettings | None, options: dict[str, Any],
                   kind_refused: Callable[[Any], str]) -> FMUSettings:
     """``settings`` with ``options`` (fields by name) over them, as one checked
-    :class:`FMUSettings`; a refused value is a one-line :class:`FMUError`
-    (``kind_refused(kind)`` for a kind that is not "cs" or "me"), an unknown name a
-    ``TypeError``, as for any keyword argument."""
+    [`FMUSettings`][crm_cosim.cosim.settings.FMUSettings]; a refused value is a one-line
+    [`FMUError`][crm_cosim.errors.FMUError] (``kind_refused(kind)`` for a kind that is not "cs" or
+    "me"), an unknown name a ``TypeError``, as for any keyword argument."""
     for name in options:
         if name not in FMUSettings.model_fields:
             raise TypeError(f"open_fmu_plant() got an unexpected keyword argument {name!r}")

@@ -1,12 +1,12 @@
 """The worker process of an isolated plant: ``python -m crm_cosim.cosim.worker ...``.
 
-Started by :class:`~crm_cosim.cosim.isolation.WorkerChannel`, never by hand.  It makes the
-in-process plant of an :class:`~crm_cosim.cosim.isolated_plant.IsolatedPlant` with
-:func:`~crm_cosim.cosim.fmu_plant.open_fmu_plant` from the arguments it is sent (the same
+Started by `WorkerChannel`, never by hand.  It makes the
+in-process plant of an [`IsolatedPlant`][crm_cosim.cosim.isolated_plant.IsolatedPlant] with
+[`open_fmu_plant`][crm_cosim.cosim.fmu_plant.open_fmu_plant] from the arguments it is sent (the same
 FMU and settings, ``isolation = "none"``), then answers requests until it is told to
 terminate or its parent is gone.  It leaves by ``os._exit``: no exit handler of a loaded
 FMU library runs (PythonFMU's write into freed memory at exit, see
-:mod:`crm_cosim.cosim.pythonfmu`), and its FMU was terminated before.
+`crm_cosim.cosim.pythonfmu`), and its FMU was terminated before.
 """
 
 from __future__ import annotations

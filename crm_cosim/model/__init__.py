@@ -1,8 +1,10 @@
 """The cluster regression model, its analysis and the baselines (pure numpy/scipy/sklearn).
 
-The models (:class:`ClusterRegressionModel`, :class:`SINDYc`, :class:`DMDc`, :class:`CROM`)
-are scikit-learn estimators built from strategy objects: a :class:`Decomposition`, an
-:class:`Optimizer` and a :class:`Differentiation`, each with its own parameters.
+The models ([`ClusterRegressionModel`][crm_cosim.model.ClusterRegressionModel], `SINDYc`, `DMDc`,
+`CROM`) are scikit-learn estimators built from strategy objects: a
+[`Decomposition`][crm_cosim.model.decomposition.Decomposition], an
+[`Optimizer`][crm_cosim.model.regression.Optimizer] and a
+[`Differentiation`][crm_cosim.model.differentiation.Differentiation], each with its own parameters.
 """
 
 from crm_cosim.model.analysis import ClusterAnalysis, analyze_clusters, transition_matrix

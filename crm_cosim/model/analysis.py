@@ -33,7 +33,8 @@ from crm_cosim.errors import ModelError
 
 @dataclass(frozen=True)
 class ClusterAnalysis:
-    """Result of :func:`analyze_clusters`; plain lists, so ``to_dict()`` is JSON-ready.
+    """Result of [`analyze_clusters`][crm_cosim.model.analysis.analyze_clusters]; plain lists, so
+    ``to_dict()`` is JSON-ready.
 
     ``transition_matrix[i][j]`` is the probability of going from cluster j to cluster i.
     """
@@ -54,7 +55,7 @@ class ClusterAnalysis:
         return asdict(self)
 
     def community_of(self, cluster: int) -> int:
-        """Index into :attr:`communities` of the community holding ``cluster``."""
+        """Index into `communities` of the community holding ``cluster``."""
         for index, members in enumerate(self.communities):
             if cluster in members:
                 return index

@@ -1,13 +1,14 @@
 """What the models have in common: scikit-learn estimators with one record format.
 
-:class:`IdentifiedModel` is the base of the CRM, SINDYc, DMDc and the CROM.  It derives from
-scikit-learn's ``BaseEstimator``: the hyper-parameters are the ``__init__`` arguments, so
-``get_params``/``set_params`` (nested into the strategy objects too), ``repr`` and
-``sklearn.base.clone`` come from it.  :meth:`IdentifiedModel.to_record` gives a fitted model
-as plain data (numbers, strings, lists and numpy arrays: the ``/model`` message of the
-log), and :meth:`IdentifiedModel.from_record` rebuilds the model from it, as written by
-this or by an earlier version.  :class:`ClusterModel` marks the models that cluster the
-feature space, so callers ask a type instead of probing attributes.
+[`IdentifiedModel`][crm_cosim.model.base.IdentifiedModel] is the base of the CRM, SINDYc, DMDc and
+the CROM.  It derives from scikit-learn's ``BaseEstimator``: the hyper-parameters are the
+``__init__`` arguments, so ``get_params``/``set_params`` (nested into the strategy objects too),
+``repr`` and ``sklearn.base.clone`` come from it.
+[`IdentifiedModel.to_record`][crm_cosim.model.base.IdentifiedModel.to_record] gives a fitted model
+as plain data (numbers, strings, lists and numpy arrays: the ``/model`` message of the log), and
+[`IdentifiedModel.from_record`][crm_cosim.model.base.IdentifiedModel.from_record] rebuilds the model
+from it, as written by this or by an earlier version.  `ClusterModel` marks the models that cluster
+the feature space, so callers ask a type instead of probing attributes.
 """
 
 from __future__ import annotations
@@ -31,8 +32,8 @@ class IdentifiedModel(BaseEstimator):
 
     A subclass lists its fitted attributes in ``_RECORD_FIELDS`` (the record's key is the
     name without its trailing ``_``; names without one are hyper-parameters repeated for
-    the reader) and may override :meth:`_record_params`, :meth:`_params_from_record` (how
-    its hyper-parameters are written, e.g. older flat keys) and :meth:`_restore` (derived
+    the reader) and may override `_record_params`, `_params_from_record` (how
+    its hyper-parameters are written, e.g. older flat keys) and `_restore` (derived
     attributes and checks after the fields are set).
     """
 
@@ -51,7 +52,7 @@ class IdentifiedModel(BaseEstimator):
     def to_record(self) -> dict[str, Any]:
         """The fitted model as plain data: its fitted arrays and names, ``params`` (the
         hyper-parameters) and, for a model the MPC can use, ``dynamics`` (the
-        :class:`~crm_cosim.model.dynamics.PolynomialDynamics` arrays)."""
+        [`PolynomialDynamics`][crm_cosim.model.dynamics.PolynomialDynamics] arrays)."""
         self._check_fitted()
         record: dict[str, Any] = {}
         for name in self._RECORD_FIELDS:
@@ -66,8 +67,8 @@ class IdentifiedModel(BaseEstimator):
 
     @classmethod
     def from_record(cls, record: dict[str, Any]) -> IdentifiedModel:
-        """The fitted model of a :meth:`to_record` record (also as read back from JSON);
-        a missing or malformed field is a ModelError."""
+        """The fitted model of a [`to_record`][crm_cosim.model.base.IdentifiedModel.to_record]
+        record (also as read back from JSON); a missing or malformed field is a ModelError."""
         try:
             model = cls(**cls._params_from_record(dict(record["params"])))
             for name in cls._RECORD_FIELDS:
@@ -95,8 +96,9 @@ class IdentifiedModel(BaseEstimator):
         return params
 
     def _restore(self) -> None:
-        """Derived attributes and consistency checks after :meth:`from_record` set the
-        fields (a subclass extends it)."""
+        """Derived attributes and consistency checks after
+        [`from_record`][crm_cosim.model.base.IdentifiedModel.from_record] set the fields (a subclass
+        extends it)."""
 
 
 class ClusterModel(IdentifiedModel):
@@ -104,7 +106,7 @@ class ClusterModel(IdentifiedModel):
 
     A fitted cluster model has ``centroids_`` (K, n) in original units, ``labels_`` and
     ``assign(X)`` (the nearest centroid of each row); callers test
-    ``isinstance(model, ClusterModel)`` (or :func:`is_cluster_model`) instead of probing
+    ``isinstance(model, ClusterModel)`` (or `is_cluster_model`) instead of probing
     for ``centroids_``.
     """
 
@@ -126,7 +128,8 @@ def is_cluster_model(model: Any) -> bool:
 
 
 def dynamics_record(dynamics: PolynomialDynamics) -> dict[str, Any]:
-    """The arrays of a :class:`~crm_cosim.model.dynamics.PolynomialDynamics` as a table."""
+    """The arrays of a [`PolynomialDynamics`][crm_cosim.model.dynamics.PolynomialDynamics] as a
+    table."""
     return {"exponents": dynamics.exponents, "coefficients": dynamics.coefficients,
             "input_scale": dynamics.input_scale, "input_offset": dynamics.input_offset,
             "output_matrix": dynamics.output_matrix, "output_offset": dynamics.output_offset,

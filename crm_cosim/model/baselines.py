@@ -1,21 +1,21 @@
 """Baselines on the CRM's interface (``fit(X, U, t, X_dot=None)``, ``predict(x0, U, t)``).
 
-* :class:`SINDYc` — sparse identification of nonlinear dynamics with control (Brunton et al.
+* `SINDYc` — sparse identification of nonlinear dynamics with control (Brunton et al.
   2016, Kaiser et al. 2018): polynomial library of ``[x, u]`` (raw features by default, or
-  min–max normalised), STLSQ (any :class:`~crm_cosim.model.regression.Optimizer`).
+  min–max normalised), STLSQ (any [`Optimizer`][crm_cosim.model.regression.Optimizer]).
   Continuous time, RK4 prediction.
-* :class:`DMDc` — dynamic mode decomposition with control (Proctor et al. 2016): the
+* `DMDc` — dynamic mode decomposition with control (Proctor et al. 2016): the
   discrete map ``x_{k+1} = A x_k + B u_k`` by least squares on raw features through the
   SVD of ``[X; U]``, optionally truncated (``TruncatedLeastSquares(rank=...)``, or any
   other optimizer), and an optional constant term.
-* :class:`CROM` — the Markov cluster-based reduced-order model (Kaiser et al. 2014):
+* `CROM` — the Markov cluster-based reduced-order model (Kaiser et al. 2014):
   ``p^{t+1} = P p^t`` with the per-sample transition matrix (self-transitions included) and
   the expectation ``x = Σ_k p_k c_k``.  It has no input: ``U`` is accepted and ignored.
 
-SINDYc and DMDc also provide :meth:`dynamics` and :meth:`encode`, so the MPC can use them.
+SINDYc and DMDc also provide `dynamics` and `encode`, so the MPC can use them.
 Every baseline keeps, as the CRM does, the training data's per-feature ``feature_min_`` and
 ``feature_max_`` (the ranges of ``ClusterMPC(feature_scaling="minmax")``).  All are
-:class:`~crm_cosim.model.base.IdentifiedModel`: scikit-learn estimators with
+[`IdentifiedModel`][crm_cosim.model.base.IdentifiedModel]: scikit-learn estimators with
 ``to_record``/``from_record``.
 """
 
@@ -79,7 +79,8 @@ class _Baseline(IdentifiedModel):
 
 
 class _PolynomialBaseline(_Baseline):
-    """A fitted :class:`PolynomialDynamics` with identity-like encoding (SINDYc, DMDc)."""
+    """A fitted [`PolynomialDynamics`][crm_cosim.model.dynamics.PolynomialDynamics] with
+    identity-like encoding (SINDYc, DMDc)."""
 
     def encode(self, X: np.ndarray) -> np.ndarray:
         """Latent state of features ``X``: the (normalised) features themselves."""
@@ -111,13 +112,13 @@ class SINDYc(_PolynomialBaseline):
 
     Args:
         poly_order: highest total degree of the library of ``[x, u]``.
-        optimizer: the regression: an :class:`~crm_cosim.model.regression.Optimizer`
+        optimizer: the regression: an [`Optimizer`][crm_cosim.model.regression.Optimizer]
             (default ``STLSQ(threshold=0.05)``; ``STLSQ(threshold=0.0)`` or
             ``LeastSquares()`` is least squares), a name (``"stlsq"``, ``"lstsq"``,
             ``"lasso"``, ``"svd"``) or a table.
         normalize: fit on min–max normalised features and inputs instead of raw ones.
         differentiation: how ``ż`` is estimated when ``fit`` gets no ``X_dot``: a
-            :class:`~crm_cosim.model.differentiation.Differentiation` (default
+            [`Differentiation`][crm_cosim.model.differentiation.Differentiation] (default
             ``FiniteDifference(order=4)``), a name (``"central4"``, ``"central2"``) or a
             table.
     """
@@ -221,7 +222,7 @@ class DMDc(_PolynomialBaseline):
 
     Args:
         optimizer: the regression of ``x_{k+1}`` on ``[x_k, u_k (, 1)]``: an
-            :class:`~crm_cosim.model.regression.Optimizer` (default
+            [`Optimizer`][crm_cosim.model.regression.Optimizer] (default
             ``TruncatedLeastSquares(rank=None)``, the full-rank SVD; ``rank=r`` truncates
             it, the classic DMDc; ``STLSQ(...)`` gives a sparse map), a name or a table.
         affine: add a constant term ``c`` (not in classic DMDc; off by default).

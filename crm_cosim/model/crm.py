@@ -1,12 +1,12 @@
 """The cluster regression model (Arya & Nair, Section 2): clusters → coefficients → regression.
 
-Pipeline of :meth:`ClusterRegressionModel.fit`:
+Pipeline of `ClusterRegressionModel.fit`:
 
 1. min–max normalisation of the features and of the inputs (over the training data);
 2. k-means (k-means++ seeding, ``n_init`` restarts, seeded) on the normalised features;
    clusters renumbered by first visit in the training sequence (see ``cluster numbering``);
 3. cluster coefficients ``W`` (T, n·K) by the ``decomposition`` strategy
-   (:class:`~crm_cosim.model.decomposition.PseudoInverse`, ``"pinv"``, by default);
+   (`PseudoInverse`, ``"pinv"``, by default);
 4. the polynomial library Θ of ``[W, v]`` (v the normalised input) with a constant, up to
    ``poly_order``, pruned to its linearly independent columns by QR with column pivoting
    (for ``pinv`` of a small factor of Θ by default, ``qr_method``; Θ is then never formed);
@@ -16,8 +16,8 @@ Pipeline of :meth:`ClusterRegressionModel.fit`:
    STLSQ, Lasso, ...).
 
 Prediction integrates ``Ẇ = Θ_m(W, v) Ξ`` with RK4, input held per step, and maps back with
-``x = x_min + x_range ⊙ (reconstruct W)``.  :meth:`dynamics` exposes exactly these arrays
-(a :class:`~crm_cosim.model.dynamics.PolynomialDynamics`), and :meth:`predict` integrates
+``x = x_min + x_range ⊙ (reconstruct W)``.  `dynamics` exposes exactly these arrays
+(a [`PolynomialDynamics`][crm_cosim.model.dynamics.PolynomialDynamics]), and `predict` integrates
 that object, so the controller and the prediction use the same model.
 
 Cluster numbering: k-means labels are arbitrary, so clusters are renumbered 0…K−1 in the
@@ -25,10 +25,10 @@ order in which the training trajectory first enters them (cluster 0 holds the fi
 sample).  The numbering is a function of the data and the partition only (not of k-means'
 internal label order); it is 0-based, unlike the paper's 1-based figures.
 
-The strategies are objects (:mod:`~crm_cosim.model.strategy`), each with its own
+The strategies are objects (`strategy`), each with its own
 parameters; their names (``"knn"``, ``"stlsq"``, ...) are accepted too and resolved at
 ``fit`` into the fitted ``decomposition_``, ``optimizer_`` and ``differentiation_``.  The file
-format and the log record are in :mod:`~crm_cosim.model.persistence`.
+format and the log record are in `persistence`.
 """
 
 from __future__ import annotations
@@ -83,27 +83,27 @@ class ClusterRegressionModel(ClusterModel):
         n_clusters: K, the number of k-means clusters.
         poly_order: highest total degree p of the library of ``[W, u]``.
         decomposition: how the cluster coefficients are computed: a
-            :class:`~crm_cosim.model.decomposition.Decomposition` (``PseudoInverse()``,
+            [`Decomposition`][crm_cosim.model.decomposition.Decomposition] (``PseudoInverse()``,
             ``InverseDistance(power=2.0)``, ``NearestCentroids(n_neighbors=3, power=2.0)``,
             ``SparseCoding(alpha=1e-3)``, or one of your own), its name (``"pinv"``,
             ``"idw"``, ``"knn"``, ``"lasso"``) or its table (``{"kind": "knn",
             "n_neighbors": 5}``).
-        optimizer: the regression: an :class:`~crm_cosim.model.regression.Optimizer`
+        optimizer: the regression: an [`Optimizer`][crm_cosim.model.regression.Optimizer]
             (``LeastSquares()``, ``STLSQ(threshold=0.05)``, ``Lasso(alpha=1e-3)``,
             ``TruncatedLeastSquares(rank=None)``, ...), a name (``"lstsq"``, ``"stlsq"``,
             ``"lasso"``, ``"svd"``) or a table.
         differentiation: how ``Ẇ`` is estimated from the coefficient trajectory when ``fit``
-            gets no ``X_dot``: a :class:`~crm_cosim.model.differentiation.Differentiation`
-            (``FiniteDifference(order=4)``), a name (``"central4"``, ``"central2"``) or a
-            table.
+            gets no ``X_dot``: a
+            [`Differentiation`][crm_cosim.model.differentiation.Differentiation]
+            (``FiniteDifference(order=4)``), a name (``"central4"``, ``"central2"``) or a table.
         normalize: min–max normalise features and inputs (else use them as they are).
         random_state: seed of k-means.
         n_init: k-means restarts (the best inertia is kept).
         qr_tol: keep library columns whose QR pivot ``|R_jj| >= qr_tol·|R_11|``.
         qr_method: ``"factored"``: the pivoted QR of the small factor ``R_Φ M`` of
-            ``Θ = Φ M`` (:func:`~crm_cosim.model.library.factored_prune`; Θ is never
+            ``Θ = Φ M`` (`factored_prune`; Θ is never
             formed); ``"full"``: the pivoted QR of the whole library (the reference,
-            :func:`~crm_cosim.model.library.qr_prune`); ``"auto"`` (default): factored for
+            `qr_prune`); ``"auto"`` (default): factored for
             a linear decomposition (``pinv``), whose library has rank ≤ C(n+m+p, p), full
             for the others (whose libraries are rank-deficient with near ties: there the
             two keep different, equally valid columns).  On the reference data both keep
@@ -117,7 +117,7 @@ class ClusterRegressionModel(ClusterModel):
     Hyper-parameters are scikit-learn's: ``get_params``/``set_params`` (nested as
     ``decomposition__n_neighbors``), ``repr`` and ``sklearn.base.clone`` work.
 
-    Fitted attributes (after :meth:`fit`): ``decomposition_``, ``optimizer_``,
+    Fitted attributes (after `fit`): ``decomposition_``, ``optimizer_``,
     ``differentiation_`` (the strategy objects used), ``centroids_`` (K, n) in original units,
     ``centroids_normalized_``, ``labels_`` (T,), ``inertia_``, ``n_library_terms_`` (size of
     Θ before pruning), ``kept_columns_`` (indices into Θ), ``exponents_`` (kept terms,
@@ -184,7 +184,7 @@ class ClusterRegressionModel(ClusterModel):
 
     def _record_params(self) -> dict[str, Any]:
         """The hyper-parameters with the first version's flat keys (see
-        :mod:`~crm_cosim.model.persistence`); ``differentiation`` only when not the default."""
+        `persistence`); ``differentiation`` only when not the default."""
         flat = {**decomp.to_flat(self.decomposition_), **regr.to_flat(self.optimizer_)}
         params = {name: flat.get(name, getattr(self, name, None)) for name in (
             "n_clusters", "poly_order", "threshold", "decomposition", "normalize",
@@ -434,7 +434,8 @@ class ClusterRegressionModel(ClusterModel):
 
     def cluster_analysis(self, seed: int = 0) -> ClusterAnalysis:
         """Transition matrix, residence times, betweenness, flippers and communities of the
-        training labels (:func:`crm_cosim.model.analysis.analyze_clusters`)."""
+        training labels
+        ([`crm_cosim.model.analysis.analyze_clusters`][crm_cosim.model.analysis.analyze_clusters])."""
         from crm_cosim.model.analysis import analyze_clusters
 
         self._check_fitted()
@@ -444,26 +445,26 @@ class ClusterRegressionModel(ClusterModel):
     def save(self, path: str | Path) -> Path:
         """Write ``<path>.json`` (parameters, names, checksum) and ``<path>.npz`` (arrays).
 
-        Returns the JSON path.  No pickle: :meth:`load` reads plain arrays and JSON.
+        Returns the JSON path.  No pickle: `load` reads plain arrays and JSON.
         """
         self._check_fitted()
         return persistence.save(self, path)
 
     @classmethod
     def load(cls, path: str | Path) -> ClusterRegressionModel:
-        """Read a model written by :meth:`save`; a corrupt or tampered file is a ModelError."""
+        """Read a model written by `save`; a corrupt or tampered file is a ModelError."""
         return persistence.load(cls, path)
 
     def to_record(self) -> dict[str, Any]:
-        """The log record (see :class:`~crm_cosim.model.base.IdentifiedModel`), with the
-        model's two files inlined as ``saved`` (what :meth:`from_record` reads)."""
+        """The log record (see [`IdentifiedModel`][crm_cosim.model.base.IdentifiedModel]), with the
+        model's two files inlined as ``saved`` (what `from_record` reads)."""
         record = super().to_record()
         record["saved"] = persistence.saved_record(self)
         return record
 
     @classmethod
     def from_record(cls, record: dict[str, Any]) -> ClusterRegressionModel:
-        """The model of a :meth:`to_record` record, from its ``saved`` files (bit for bit
+        """The model of a `to_record` record, from its ``saved`` files (bit for bit
         the logged model)."""
         try:
             return persistence.from_saved_record(cls, record["saved"])

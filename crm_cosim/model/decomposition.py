@@ -1,24 +1,26 @@
 """Cluster coefficients ``w_{i,k}``: how a feature vector is written over the centroids.
 
-Every :class:`Decomposition` returns ``W`` of shape (T, n·K), feature-major: column
-``i*K + k`` holds ``w_{i,k}`` (feature ``i``, cluster ``k``), and reconstruction is always
-linear, ``x_i = Σ_k w_{i,k} c_{i,k}``.  They work on normalised features and centroids.
+Every [`Decomposition`][crm_cosim.model.decomposition.Decomposition] returns ``W`` of shape (T,
+n·K), feature-major: column ``i*K + k`` holds ``w_{i,k}`` (feature ``i``, cluster ``k``), and
+reconstruction is always linear, ``x_i = Σ_k w_{i,k} c_{i,k}``.  They work on normalised features
+and centroids.
 
-* :class:`PseudoInverse` (``"pinv"``) — the authors' choice: per feature,
+* `PseudoInverse` (``"pinv"``) — the authors' choice: per feature,
   ``w_{i,:} = x_i · pinv(c_{i,:})``, the minimum-norm solution of
   ``x_i = Σ_k w_{i,k} c_{i,k}``.  Linear in ``x`` and exact.
-* :class:`InverseDistance` (``"idw"``) — weights ``w_k ∝ ‖x − c_k‖^{−power}`` (normalised
+* `InverseDistance` (``"idw"``) — weights ``w_k ∝ ‖x − c_k‖^{−power}`` (normalised
   to sum 1), shared by all features; smooth, a convex combination, but lossy.
-* :class:`NearestCentroids` (``"knn"``) — inverse-distance weights over the
+* `NearestCentroids` (``"knn"``) — inverse-distance weights over the
   ``n_neighbors`` nearest centroids only (zero for the others); local, lossy and
   discontinuous where the neighbour set changes.
-* :class:`SparseCoding` (``"lasso"``) — sparse regression of the whole vector onto the
+* `SparseCoding` (``"lasso"``) — sparse regression of the whole vector onto the
   centroids, ``argmin_w (1/2n)‖x − Cᵀw‖² + α‖w‖₁`` (weights shared by all features); lossy
   by the shrinkage, piecewise smooth.
 
-The last three are :class:`SharedWeights`: K weights per sample, the same for every
-feature.  A new decomposition subclasses :class:`Decomposition` (``encode``) or
-:class:`SharedWeights` (``weights``).
+The last three are `SharedWeights`: K weights per sample, the same for every
+feature.  A new decomposition subclasses
+[`Decomposition`][crm_cosim.model.decomposition.Decomposition] (``encode``) or `SharedWeights`
+(``weights``).
 """
 
 from __future__ import annotations
@@ -36,9 +38,10 @@ from crm_cosim.model.strategy import Strategy
 class Decomposition(Strategy):
     """How the cluster coefficients ``W`` (T, n·K) of normalised features are computed.
 
-    Subclasses implement :meth:`encode`; a linear one sets ``is_linear = True`` (its
-    coefficient rates are then the encoding of the feature rates, and the library can be
-    pruned by a factorisation, see :meth:`factors`).
+    Subclasses implement [`encode`][crm_cosim.model.decomposition.Decomposition.encode]; a linear
+    one sets ``is_linear = True`` (its coefficient rates are then the encoding of the feature rates,
+    and the library can be pruned by a factorisation, see
+    [`factors`][crm_cosim.model.decomposition.Decomposition.factors]).
     """
 
     label: ClassVar[str] = "decomposition"
@@ -62,7 +65,7 @@ class Decomposition(Strategy):
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """Base variables ``Z`` (T, r) and ``source``, ``scale`` (n·K,) with
         ``W[:, j] = scale[j] · Z[:, source[j]]``, for the factored library pruning
-        (:func:`~crm_cosim.model.library.factored_prune`); ``None`` when there is no such
+        (`factored_prune`); ``None`` when there is no such
         factorisation (the whole library is then pruned)."""
         return None
 
@@ -88,7 +91,7 @@ class PseudoInverse(Decomposition):
 
 class SharedWeights(Decomposition):
     """A decomposition with K weights per sample shared by all features (``w_{i,k} = w_k``);
-    subclasses implement :meth:`weights`."""
+    subclasses implement `weights`."""
 
     @abstractmethod
     def weights(self, Xn: np.ndarray, Cn: np.ndarray) -> np.ndarray:

@@ -2,9 +2,10 @@
 
 A model differentiates its *latent* training trajectory with this strategy when
 ``fit`` is given no ``X_dot``: the CRM its cluster coefficients ``W``, SINDYc its
-(normalised) features.  :class:`FiniteDifference` is the built-in member (names
-``"central4"``, the default, and ``"central2"``); a new one subclasses :class:`Differentiation`
-and implements :meth:`Differentiation.differentiate`.
+(normalised) features.  `FiniteDifference` is the built-in member (names
+``"central4"``, the default, and ``"central2"``); a new one subclasses
+[`Differentiation`][crm_cosim.model.differentiation.Differentiation] and implements
+[`Differentiation.differentiate`][crm_cosim.model.differentiation.Differentiation.differentiate].
 """
 
 from __future__ import annotations
@@ -75,7 +76,7 @@ class FiniteDifference(Differentiation):
 
 def central_difference(A: np.ndarray, dt: float) -> np.ndarray:
     """Time derivative of the rows of ``A`` (T, d) by 4th-order finite differences of step
-    ``dt`` (:class:`FiniteDifference` of order 4); needs at least 5 samples."""
+    ``dt`` (`FiniteDifference` of order 4); needs at least 5 samples."""
     A = np.asarray(A, dtype=float)
     if A.shape[0] < 5:
         raise ModelError("4th-order differences need at least 5 samples")
@@ -90,7 +91,7 @@ def central_difference(A: np.ndarray, dt: float) -> np.ndarray:
 
 def second_order_difference(A: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Time derivative of the rows of ``A`` (T, d) by 2nd-order central differences (2nd
-    order one-sided at the ends; ``t`` may be non-uniform): :class:`FiniteDifference` of
+    order one-sided at the ends; ``t`` may be non-uniform): `FiniteDifference` of
     order 2."""
     return np.gradient(np.asarray(A, dtype=float), np.asarray(t, dtype=float), axis=0,
                        edge_order=2)

@@ -1,9 +1,9 @@
 """The contract between identified models and the controller.
 
 Every model the MPC can use (the CRM and the SINDYc/DMDc baselines) describes its dynamics
-as a :class:`PolynomialDynamics`: a polynomial vector field (or map) in a latent state
-``z`` and a scaled input ``v = input_scale * u + input_offset``, with an affine read-out
-``x = output_matrix @ z + output_offset`` back to features in original units.  The
+as a [`PolynomialDynamics`][crm_cosim.model.dynamics.PolynomialDynamics]: a polynomial vector field
+(or map) in a latent state ``z`` and a scaled input ``v = input_scale * u + input_offset``, with an
+affine read-out ``x = output_matrix @ z + output_offset`` back to features in original units.  The
 controller builds its own symbolic copy from these arrays; the model code never imports
 CasADi.  Pure numpy.
 """
@@ -20,12 +20,16 @@ import numpy as np
 class PolynomialDynamics:
     """``dz/dt = Θ(z, v) Ξ`` (continuous) or ``z⁺ = Θ(z, v) Ξ`` (discrete, step ``dt``).
 
-    Attributes:
+    Args:
         exponents: (n_terms, n_state + n_inputs) integer powers; row ``j`` is the monomial
             ``Π_i s_i ** exponents[j, i]`` of ``s = [z, v]``.
         coefficients: (n_terms, n_state) regression coefficients Ξ.
-        input_scale, input_offset: (n_inputs,) affine input scaling into model units.
-        output_matrix: (n_features, n_state); output_offset: (n_features,).
+        input_scale: (n_inputs,) scale of the affine input map into model units,
+            ``v = input_scale * u + input_offset``.
+        input_offset: (n_inputs,) offset of that map.
+        output_matrix: (n_features, n_state) map from the state to the features,
+            ``x = output_matrix @ z + output_offset``.
+        output_offset: (n_features,) offset of that map.
         dt: ``None`` for continuous-time dynamics, else the step of a discrete map.
         term_names: readable names of the monomials (e.g. ``"w_x3*u"``).
     """
@@ -95,12 +99,14 @@ def _term_indices(exponents: np.ndarray) -> np.ndarray:
 
 
 class CompiledDynamics:
-    """A fast evaluator of a :class:`PolynomialDynamics` for single states.
+    """A fast evaluator of a [`PolynomialDynamics`][crm_cosim.model.dynamics.PolynomialDynamics] for
+    single states.
 
-    Gives the same values as :meth:`PolynomialDynamics.rhs` (up to rounding) but avoids the
-    general power evaluation: each monomial is a product of at most ``degree`` entries of
-    ``[z, v, 1]``.  Used by the models' ``predict`` so that prediction and the arrays handed
-    to the controller cannot disagree.
+    Gives the same values as
+    [`PolynomialDynamics.rhs`][crm_cosim.model.dynamics.PolynomialDynamics.rhs] (up to rounding) but
+    avoids the general power evaluation: each monomial is a product of at most ``degree`` entries of
+    ``[z, v, 1]``.  Used by the models' ``predict`` so that prediction and the arrays handed to the
+    controller cannot disagree.
     """
 
     def __init__(self, dynamics: PolynomialDynamics) -> None:
@@ -182,5 +188,5 @@ class CompiledDynamics:
 
 def simulate(dynamics: PolynomialDynamics, z0: np.ndarray, U: np.ndarray,
              dt: float | None = None) -> np.ndarray:
-    """Latent trajectory of ``dynamics`` from ``z0`` under ``U`` (see :class:`CompiledDynamics`)."""
+    """Latent trajectory of ``dynamics`` from ``z0`` under ``U`` (see `CompiledDynamics`)."""
     return CompiledDynamics(dynamics).simulate(z0, U, dt)

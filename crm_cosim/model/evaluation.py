@@ -24,7 +24,7 @@ def prediction_metrics(model: Any, t: np.ndarray, X: np.ndarray, U: np.ndarray,
 
     With a ``horizon`` (a controller's prediction horizon, in the time unit of ``t``)
     shorter than the window, also ``horizon_nrmse``: each feature's error ``horizon``
-    ahead of every start in the window (at most :data:`MAX_HORIZON_STARTS`, evenly spaced;
+    ahead of every start in the window (at most `MAX_HORIZON_STARTS`, evenly spaced;
     the measured state and the applied inputs from there), over that feature's standard
     deviation in the window — what an MPC relies on, and less at the mercy of the one
     start ``valid_time`` measures from (1 = no better than the window's mean).
@@ -50,7 +50,7 @@ def prediction_metrics(model: Any, t: np.ndarray, X: np.ndarray, U: np.ndarray,
 def horizon_nrmse(model: Any, t: np.ndarray, X: np.ndarray, U: np.ndarray,
                   horizon: float) -> np.ndarray | None:
     """Each feature's NRMSE ``horizon`` ahead over the starts of the window (see
-    :func:`prediction_metrics`), or ``None`` if the window is not longer than it."""
+    `prediction_metrics`), or ``None`` if the window is not longer than it."""
     steps = int(round(horizon / float(t[1] - t[0])))
     if steps < 1 or steps >= len(t):
         return None

@@ -1,7 +1,7 @@
 """Polynomial libraries: monomial terms, their names, evaluation and QR pruning.
 
-Two prunings give the same kept columns: :func:`qr_prune` factorises the whole library Θ
-(the reference), :func:`factored_prune` the small matrix ``R_Φ M`` of a factorisation
+Two prunings give the same kept columns: `qr_prune` factorises the whole library Θ
+(the reference), `factored_prune` the small matrix ``R_Φ M`` of a factorisation
 ``Θ = Φ M`` when every latent variable is a multiple of one of a few base variables (see
 its docstring, and the model page for when the two can differ in principle).
 """
@@ -77,7 +77,7 @@ def qr_prune(Theta: np.ndarray, tol: float = 1e-10) -> np.ndarray:
 
 def factored_prune(Z: np.ndarray, source: np.ndarray, scale: np.ndarray,
                    exponents: np.ndarray, tol: float = 1e-10) -> np.ndarray:
-    """The columns :func:`qr_prune` keeps of ``Θ = evaluate(exponents, S)``, without Θ.
+    """The columns `qr_prune` keeps of ``Θ = evaluate(exponents, S)``, without Θ.
 
     For variables ``S[:, j] = scale[j] · Z[:, source[j]]`` (multiples of a few base
     variables ``Z`` (T, r)), each library column is a multiple of one monomial of ``Z``:

@@ -78,7 +78,7 @@ def save(model: CRM, path: str | Path) -> Path:
 
 
 def saved_record(model: CRM) -> dict[str, Any]:
-    """The two files of :func:`save` as the record's ``saved`` table."""
+    """The two files of `save` as the record's ``saved`` table."""
     meta, arrays, _ = file_parts(model, "model")
     return {"files": {"model.json": {"json": meta},
                       "model.npz": {"npz": arrays,
@@ -87,7 +87,7 @@ def saved_record(model: CRM) -> dict[str, Any]:
 
 
 def load(cls: type[CRM], path: str | Path) -> CRM:
-    """Read a model written by :func:`save`; a corrupt or tampered file is a ModelError."""
+    """Read a model written by `save`; a corrupt or tampered file is a ModelError."""
     json_path, npz_path = model_paths(path)
     try:
         meta = json.loads(json_path.read_text())

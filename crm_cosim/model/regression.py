@@ -1,15 +1,16 @@
 """The regression ``Y = Θ Ξ``: optimizers as objects, each with its own parameters.
 
-* :class:`LeastSquares` (``"lstsq"``) — plain least squares (``numpy.linalg.lstsq``).
-* :class:`STLSQ` (``"stlsq"``) — sequentially thresholded least squares (Brunton et al.
+* `LeastSquares` (``"lstsq"``) — plain least squares (``numpy.linalg.lstsq``).
+* `STLSQ` (``"stlsq"``) — sequentially thresholded least squares (Brunton et al.
   2016): zero the coefficients with ``|ξ| < threshold`` and refit on the rest until nothing
   changes; ``threshold = 0`` is plain least squares.
-* :class:`Lasso` (``"lasso"``) — scikit-learn's coordinate-descent Lasso with ``alpha``
+* `Lasso` (``"lasso"``) — scikit-learn's coordinate-descent Lasso with ``alpha``
   (which scales the squared error by 1/T).
-* :class:`TruncatedLeastSquares` (``"svd"``) — least squares through the SVD of Θ kept to
+* `TruncatedLeastSquares` (``"svd"``) — least squares through the SVD of Θ kept to
   ``rank`` singular values (DMDc's regression).
 
-A new optimizer subclasses :class:`Optimizer` and implements :meth:`Optimizer.solve`.
+A new optimizer subclasses [`Optimizer`][crm_cosim.model.regression.Optimizer] and implements
+[`Optimizer.solve`][crm_cosim.model.regression.Optimizer.solve].
 """
 
 from __future__ import annotations

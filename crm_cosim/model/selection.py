@@ -1,7 +1,7 @@
 """Choosing the number of clusters K (paper Appendix B1): the F-test ratio and the BIC.
 
 Both are computed on min–max normalised features (as the model clusters them), with the same
-k-means settings as :class:`~crm_cosim.model.ClusterRegressionModel`.
+k-means settings as [`ClusterRegressionModel`][crm_cosim.model.ClusterRegressionModel].
 
 * ``J_i/J_T``: inter-cluster variance ``J_i = (1/N) Σ_k N_k ‖c_k − c̄‖²`` over the total
   variance ``J_T = (1/N) Σ_m ‖q_m − c̄‖²`` (= ``J_i + J_w``); it rises towards 1 with K.
@@ -114,7 +114,7 @@ def cluster_selection(X: np.ndarray, k_values: range | list[int] = range(2, 21),
 
 def pick_n_clusters(selection: ClusterSelection, rule: str = "elbow",
                     threshold: float = 0.9, min_gain: float = 0.01) -> int:
-    """K from a :class:`ClusterSelection`.
+    """K from a `ClusterSelection`.
 
     * ``"elbow"`` (default): the smallest K after which one more cluster raises ``J_i/J_T``
       by less than ``min_gain`` (0.01 → K = 10 on the Lorenz reference data, where

@@ -1,9 +1,9 @@
 """Strategies: the interchangeable parts a model is built from, each with its own parameters.
 
-A *family* is a direct subclass of :class:`Strategy` with the method its members implement:
-:class:`~crm_cosim.model.decomposition.Decomposition` (cluster coefficients),
-:class:`~crm_cosim.model.regression.Optimizer` (the regression) and
-:class:`~crm_cosim.model.differentiation.Differentiation` (time derivatives of the
+A *family* is a direct subclass of [`Strategy`][crm_cosim.model.strategy.Strategy] with the method
+its members implement: [`Decomposition`][crm_cosim.model.decomposition.Decomposition] (cluster
+coefficients), [`Optimizer`][crm_cosim.model.regression.Optimizer] (the regression) and
+[`Differentiation`][crm_cosim.model.differentiation.Differentiation] (time derivatives of the
 training data).
 A member that sets ``kind`` is registered under that name in its family: scenario files,
 logs and model files name it so (``"knn"``, or the table ``{kind = "knn", n_neighbors = 5}``),
@@ -71,7 +71,7 @@ class Strategy(BaseEstimator, metaclass=ABCMeta):
 
     # ------------------------------------------------------------------ checks
     def check(self) -> None:
-        """Raise :class:`~crm_cosim.errors.ModelError` for invalid parameters (the
+        """Raise [`ModelError`][crm_cosim.errors.ModelError] for invalid parameters (the
         models call it before fitting); a member with parameters overrides it."""
 
     def __eq__(self, other: object) -> bool:
@@ -101,8 +101,8 @@ class Strategy(BaseEstimator, metaclass=ABCMeta):
 
     @classmethod
     def from_record(cls: type[S], table: Mapping[str, Any]) -> S:
-        """The member a :meth:`to_record` table describes (unknown kinds and parameters
-        are a ModelError)."""
+        """The member a [`to_record`][crm_cosim.model.strategy.Strategy.to_record] table describes
+        (unknown kinds and parameters are a ModelError)."""
         table = dict(table)
         kind = table.pop("kind", None)
         member = cls._registry.get(kind) if isinstance(kind, str) else None

@@ -1,11 +1,11 @@
 """Build the plate FMU (FMI 2.0 Co-Simulation) and register it as a built-in FMU.
 
-The FMU is a pythonfmu slave (:class:`~.plate_fmu.plate`) that carries this package whole,
+The FMU is a pythonfmu slave (`plate`) that carries this package whole,
 so a host that cannot import ``crm_cosim`` still runs it (it needs Python with numpy,
 lbmpy and Pillow).  Its ``resources/`` folder holds:
 
 * ``plate_fmu.py`` — the entry module pythonfmu loads: one import of the slave class;
-* ``crm_cosim_plate_fmu/`` (:data:`FMU_PACKAGE`) — a stand-in for ``crm_cosim``: an
+* ``crm_cosim_plate_fmu/`` (`FMU_PACKAGE`) — a stand-in for ``crm_cosim``: an
   ``__init__.py``, copies of the two core modules the package imports relatively
   (``toolchain.py``, ``errors.py``: standard library only) and the package itself as
   ``plate/`` (its modules, ``coupling.c``, README and data).

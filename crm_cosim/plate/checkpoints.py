@@ -1,11 +1,12 @@
 """Spin-up checkpoints: a developed (periodically shedding) flow, computed once per case.
 
-:func:`developed_flow` returns a :class:`~.flow.PlateFlow` ``spinup_time`` after its
-impulsive start, read from an ``.npz`` checkpoint when one exists.  The checkpoint's name
-is a hash of :meth:`PlateConfig.key <.config.PlateConfig.key>` (every parameter that
-changes the flow and the solver version) and the spin-up time, and it lives in
-:func:`cache_dir` (``crm_cosim.toolchain.cache_dir("plate")``): the same file for the
-solver in the tree and the copy inside a plate FMU.
+[`developed_flow`][crm_cosim.plate.checkpoints.developed_flow] returns a
+[`PlateFlow`][crm_cosim.plate.flow.PlateFlow] ``spinup_time`` after its impulsive start, read from
+an ``.npz`` checkpoint when one exists.  The checkpoint's name is a hash of
+[`PlateConfig.key`][crm_cosim.plate.config.PlateConfig.key] (every parameter that changes the flow
+and the solver version) and the spin-up time, and it lives in `cache_dir`
+(``crm_cosim.toolchain.cache_dir("plate")``): the same file for the solver in the tree and the copy
+inside a plate FMU.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from .flow import PlateFlow
 
 
 def cache_dir() -> Path:
-    """Where spin-up checkpoints live: :func:`crm_cosim.toolchain.cache_dir` ``("plate")``
+    """Where spin-up checkpoints live: `crm_cosim.toolchain.cache_dir` ``("plate")``
     (``$CRM_COSIM_CACHE_DIR/plate``, default ``~/.cache/crm-cosim/plate``)."""
     return toolchain.cache_dir("plate")
 

@@ -4,7 +4,7 @@ For the phases ``baseline`` (jet off) and ``control`` (CRM-MPC) of a plate scena
 mean and variance of C_L and C_D, mean C_mu, the actuation frequency against the
 shedding frequency, and the cluster residence (fraction of time and mean stay per visit)
 under the run's fitted model.  The figures are the run summary's signal statistics
-(:mod:`crm_cosim.runner.signals`: the same samples, means, spreads and dominant
+(`crm_cosim.runner.signals`: the same samples, means, spreads and dominant
 frequencies, the spectral peak of C_L and of u_jet) of the two phases, in the plate's
 names; ``crm-cosim run`` prints them per controller against the unforced run.
 
@@ -62,7 +62,7 @@ def residence(labels: np.ndarray, dt: float, n_clusters: int) -> dict[str, list[
 
 
 def window_statistics(signals: dict[str, Any]) -> dict[str, Any]:
-    """The plate's view of one window's :func:`~crm_cosim.runner.signals.signal_statistics`:
+    """The plate's view of one window's `signal_statistics`:
     mean and variance of C_L and C_D, mean nominal C_mu (the paper's (2 sigma/c)<u^2>/U^2)
     and mean injected C_mu (NaN without a ``C_mu`` / ``C_mu_injected`` output), mean and
     rms jet, shedding frequency (the dominant frequency of C_L) and actuation frequency
@@ -85,7 +85,7 @@ def window_statistics(signals: dict[str, Any]) -> dict[str, Any]:
 def plate_comparison(replay: Any, plant: str = "plate", model: str = "model",
                      baseline: str = "baseline", control: str = "control") -> dict[str, Any]:
     """Baseline and control statistics and the relative changes, from a loaded replay
-    (the summary's signal statistics, :mod:`crm_cosim.runner.signals`, of both phases)."""
+    (the summary's signal statistics, `crm_cosim.runner.signals`, of both phases)."""
     if plant not in replay.data.arrays:
         raise LogError(f"the log has no plant {plant!r}")
     names = replay.data.names[plant]
@@ -123,7 +123,7 @@ def plate_comparison(replay: Any, plant: str = "plate", model: str = "model",
 
 
 def format_comparison(result: dict[str, Any]) -> str:
-    """A plain-text table of :func:`plate_comparison`."""
+    """A plain-text table of `plate_comparison`."""
     b, c, d = result["baseline"], result["control"], result["change"]
     rows = [
         ("mean C_L", f"{b['cl_mean']:.4f}", f"{c['cl_mean']:.4f}",

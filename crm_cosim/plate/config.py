@@ -1,10 +1,12 @@
-"""The parameters of a plate-flow case: :class:`PlateConfig`, its checks and its key.
+"""The parameters of a plate-flow case: [`PlateConfig`][crm_cosim.plate.config.PlateConfig], its
+checks and its key.
 
-:meth:`PlateConfig.validated` checks every parameter before anything is allocated or
-compiled (one :class:`PlateParameterError` naming the parameter and its valid range);
-:meth:`PlateConfig.key` is the text that keys the spin-up checkpoints (it names the
-parameters and :data:`SOLVER_VERSION`, never a file or module, so a checkpoint stays valid
-wherever the package is imported from: the tree, an installed copy or a plate FMU).
+[`PlateConfig.validated`][crm_cosim.plate.config.PlateConfig.validated] checks every parameter
+before anything is allocated or compiled (one `PlateParameterError` naming the parameter and its
+valid range); [`PlateConfig.key`][crm_cosim.plate.config.PlateConfig.key] is the text that keys the
+spin-up checkpoints (it names the parameters and `SOLVER_VERSION`, never a file or module, so a
+checkpoint stays valid wherever the package is imported from: the tree, an installed copy or a plate
+FMU).
 """
 
 from __future__ import annotations
@@ -38,7 +40,32 @@ MIN_TAU = {"trt": 0.51, "cumulant": 0.5005}
 
 @dataclass(frozen=True)
 class PlateConfig:
-    """Parameters of a plate-flow case (all lengths in chords, velocities over U)."""
+    """Parameters of a plate-flow case (all lengths in chords, velocities over U).
+
+    Args:
+        reynolds: Reynolds number U c / ν.
+        alpha_deg: angle of attack in degrees, in [0, 90].
+        cells_per_chord: lattice cells per chord, an integer in [8, 256].
+        domain_length: domain length in chords.
+        domain_height: domain height in chords (periodic top and bottom).
+        leading_edge_x: the leading edge's distance from the inlet, in chords.
+        collision: the lattice Boltzmann collision model, ``"trt"`` or ``"cumulant"``.
+        precision: floating-point precision of the kernel, ``"double"`` or ``"single"``.
+        threads: OpenMP threads of the kernel, in [1, 64].
+        lattice_velocity: the free stream U in lattice units, in (0, 0.2] (low Mach number).
+        jet_width: the jet slot's width σ/c (used in C_mu and by the momentum source).
+        jet_height: the actuator's height above the leading edge, in chords.
+        filter_cutoff: the cut-off of the force coefficients' critically damped filter, in U/c.
+        max_jet_ratio: the largest accepted |u_jet/U|.
+        structure: ``"flexible"`` (an immersed elastic filament) or ``"rigid"``.
+        stiffness: bending stiffness K_B = EI/(ρU²c³) of the flexible plate.
+        mass_ratio: mass ratio M_ρ = ρ_s h/(ρc) of the flexible plate.
+        segments: segments of the flexible plate's filament.
+        support: the flexible plate's leading edge, ``"clamped"`` or ``"hinged"``.
+        hinge_stiffness: torsional stiffness k/(ρU²c²) of a hinged leading edge (0: free).
+        jet: the actuator, ``"momentum_source"``, ``"velocity_point"`` or ``"transpiration"``.
+        froude: gravity along the free stream as the Froude number g c / U² (0: none).
+    """
 
     reynolds: float = 100.0
     alpha_deg: float = 35.0

@@ -61,7 +61,7 @@ class ControlVolume:
         return net
 
     def step(self, flow: object) -> np.ndarray:
-        """Advance ``flow`` (a :class:`~crm_cosim.plate.flow.PlateFlow`) one
+        """Advance ``flow`` (a [`PlateFlow`][crm_cosim.plate.flow.PlateFlow]) one
         lattice step; return the momentum (x, y) the body forces inside the volume gave the
         fluid during it (lattice units: the plate's force on the fluid, if the volume holds
         exactly the plate's force cells)."""

@@ -1,9 +1,9 @@
 """The plate force log: a recorded run of the plate FMU under training (Schroeder) forcing.
 
-The log is made by the project: :func:`record_plate_run` steps the built-in plate FMU with
+The log is made by the project: `record_plate_run` steps the built-in plate FMU with
 the cosim orchestrator under a Schroeder-phased jet signal and returns the samples;
-:func:`write_force_log` stores them as CSV (``time, u_jet, C_L, C_L_dot, C_D``), the
-format the :class:`~crm_cosim.cosim.replay_plant.ReplayPlant` replays.  Row ``k`` holds the
+`write_force_log` stores them as CSV (``time, u_jet, C_L, C_L_dot, C_D``), the
+format the [`ReplayPlant`][crm_cosim.cosim.replay_plant.ReplayPlant] replays.  Row ``k`` holds the
 outputs at ``t_k`` and the jet input applied from ``t_k`` on (zero-order hold), which is
 how a model is fitted on ``(x(t_k), u(t_k))``.
 
@@ -114,7 +114,7 @@ def write_force_log(log: ForceLog, path: str | Path) -> Path:
 
 
 def read_force_log(path: str | Path) -> ForceLog:
-    """Read a force-log CSV written by :func:`write_force_log`."""
+    """Read a force-log CSV written by `write_force_log`."""
     path = Path(path)
     try:
         with path.open(encoding="utf-8") as handle:
@@ -131,7 +131,7 @@ def read_force_log(path: str | Path) -> ForceLog:
 
 
 def replay_force_log(path: str | Path, step_size: float = LOG_STEP) -> ForceLog:
-    """Step a :class:`ReplayPlant` of the CSV through the orchestrator; return its samples.
+    """Step a `ReplayPlant` of the CSV through the orchestrator; return its samples.
 
     The replayed outputs are ``u_jet`` and the features, sampled on the communication grid
     (the "replayed DNS force log" plant path).

@@ -1,10 +1,10 @@
 """The body-force field of the plate flow: the immersed plate and the jets, every step.
 
-:class:`ImmersedForcing` is the part of :class:`~.flow.PlateFlow` (its base class) that
+`ImmersedForcing` is the part of [`PlateFlow`][crm_cosim.plate.flow.PlateFlow] (its base class) that
 fills the field the forced collision reads: an off-body jet's force (the momentum source,
 or the velocity point's holding force) and the flexible plate's, the reaction of the
-filament's markers (:mod:`.immersed`) with the filament (:mod:`.structure`) advanced in
-the same, strongly coupled step.  The compiled coupling (:mod:`.native`, ``coupling.c``)
+filament's markers (`immersed`) with the filament (`structure`) advanced in
+the same, strongly coupled step.  The compiled coupling (`native`, ``coupling.c``)
 does the plate's part in one C call; the numpy path here is its reference.  It works on
 the lattice, the filament and the jet cells that ``PlateFlow.__init__`` sets up.
 """
@@ -25,7 +25,7 @@ from .structure import Filament
 
 class ImmersedForcing:
     """The immersed boundary, the filament's coupled step and the jets' body force of a
-    :class:`~.flow.PlateFlow` (see the module docstring)."""
+    [`PlateFlow`][crm_cosim.plate.flow.PlateFlow] (see the module docstring)."""
 
     # what PlateFlow.__init__ sets before it calls _setup_immersed_boundary
     config: PlateConfig
@@ -204,7 +204,7 @@ class ImmersedForcing:
         return float(density.sum())
 
     def _native_forcing(self, src: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`_immersed_forcing`'s markers, filament step and force in one C call."""
+        """`_immersed_forcing`'s markers, filament step and force in one C call."""
         coupling, ib = self._native, self._ib
         blow = self.jet_ratio * self.config.lattice_velocity \
             if self.config.jet == "transpiration" else 0.0

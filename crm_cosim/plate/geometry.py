@@ -1,10 +1,10 @@
 """Where the plate, its bounce-back links, its markers and the jet sit on the lattice.
 
 Lattice coordinates: cell centres at integers, the interior from 1 (index 0 is the ghost
-layer).  :func:`plate_ends` places the chord, :func:`staircase_cells` and
-:func:`bounce_back_links` make the rigid plate's solid cells and links,
-:func:`jet_stencil` the jet's regularised-delta cells, :func:`marker_map` the flexible
-plate's markers on its filament, and :func:`curve_cells` and :func:`stencil_cells` the
+layer).  `plate_ends` places the chord, `staircase_cells` and
+`bounce_back_links` make the rigid plate's solid cells and links,
+`jet_stencil` the jet's regularised-delta cells, `marker_map` the flexible
+plate's markers on its filament, and `curve_cells` and `stencil_cells` the
 cells a deformed plate passes through and its markers' support.  Pure numpy, no state.
 """
 

@@ -1,8 +1,8 @@
 """Vorticity images of the plate flow: a diverging colour map and PNG encoding (Pillow).
 
-:func:`vorticity_image` colours an (nx, ny) vorticity field (blue clockwise, white zero,
+`vorticity_image` colours an (nx, ny) vorticity field (blue clockwise, white zero,
 red counter-clockwise, the plate dark grey) as an (ny, nx, 3) image with +y up;
-:func:`png_bytes` encodes it as an 8-bit RGB PNG with text chunks (the time, the colour
+`png_bytes` encodes it as an 8-bit RGB PNG with text chunks (the time, the colour
 range).  Pillow is the one imaging import: light enough for the stand-alone plate FMU.
 """
 

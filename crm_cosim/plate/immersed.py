@@ -112,7 +112,7 @@ class ImmersedBoundary:
         """The flow's velocity at the markers (n_markers, 2) in the coming step without
         their force (but with any force already in the field, e.g. a jet's).
 
-        ``pdfs_flat`` is :func:`flat_view` of the populations before streaming (the pull
+        ``pdfs_flat`` is `flat_view` of the populations before streaming (the pull
         scheme's source); ``force_flat`` the flat view of the body-force field.
         """
         f = pdfs_flat[self._pull].astype(np.float64)  # (cells, 9)
@@ -125,13 +125,13 @@ class ImmersedBoundary:
 
     def compliance(self) -> np.ndarray:
         """``C`` with marker forces ``F = C (V - predicted)`` (n_markers, n_markers), the
-        same for both components, after :meth:`predict`: the flow's immediate reaction to
+        same for both components, after `predict`: the flow's immediate reaction to
         the marker velocities."""
         return (2.0 * self.spacing * self._marker_rho)[:, None] * self._inverse
 
     def apply(self, force_flat: np.ndarray, targets: np.ndarray) -> np.ndarray:
         """Add the force that brings the flow to the marker ``targets`` (n_markers, 2)
-        to the body-force field (after :meth:`predict`); return each marker's force on
+        to the body-force field (after `predict`); return each marker's force on
         the flow."""
         correction = self._inverse @ (targets - self.predicted)
         density = (2.0 * self._rho)[:, None] * (self.spreading @ correction)

@@ -1,6 +1,6 @@
 """The immersed boundary and the filament's strongly coupled step as one compiled C function.
 
-:meth:`PlateFlow._immersed_forcing` in numpy is ~40 small array calls per lattice step (a
+`PlateFlow._immersed_forcing` in numpy is ~40 small array calls per lattice step (a
 few microseconds each), which cost about as much as the lattice step itself at 32 cells per
 chord.  ``coupling.c`` (next to this module, shipped as package data) does the same
 arithmetic (up to the order of sums, i.e. to round-off) in one C call: placing the markers
@@ -13,12 +13,12 @@ and ``reach^T C reach`` (``reach = mapping @ prefix``) is ``prefix^T (mapping^T 
 prefix``: two running sums instead of dense products.
 
 This module loads it: the source is compiled once with the C compiler of
-:func:`crm_cosim.toolchain.c_compiler` (``$CC``, else ``cc``, ``gcc`` or ``clang``) and
+`crm_cosim.toolchain.c_compiler` (``$CC``, else ``cc``, ``gcc`` or ``clang``) and
 cached on disk under a hash of the source and the command, in
-:func:`crm_cosim.toolchain.cache_dir` ``("plate", "native")`` (default
-``~/.cache/crm-cosim/plate/native``); :func:`library` returns ``None`` when no compiler
+`crm_cosim.toolchain.cache_dir` ``("plate", "native")`` (default
+``~/.cache/crm-cosim/plate/native``); `library` returns ``None`` when no compiler
 works (or ``CRM_COSIM_PLATE_NATIVE=0``), and the solver then keeps the numpy path.
-:class:`NativeCoupling` is the C function's context for one filament and lattice.
+`NativeCoupling` is the C function's context for one filament and lattice.
 
 Only the standard library and numpy are needed (scipy's LAPACK optionally), so it runs
 inside the stand-alone plate FMU too.
@@ -74,10 +74,10 @@ def cache_dir() -> Path:
 
 def compile_library(source: str | None = None, compiler: str | Sequence[str] | None = None,
                     directory: Path | None = None) -> ctypes.CDLL | None:
-    """Compile ``source`` (default: :data:`C_SOURCE`) to a shared library, or load the one
+    """Compile ``source`` (default: `C_SOURCE`) to a shared library, or load the one
     cached under the hash of the source and the command; ``None`` if there is no working
     compiler.  ``compiler`` is a command (a string split like a shell would, or a list);
-    default: :func:`crm_cosim.toolchain.c_compiler`."""
+    default: `crm_cosim.toolchain.c_compiler`."""
     if compiler is None:
         command = toolchain.c_compiler()
     else:
@@ -146,14 +146,14 @@ def _pointer(array: np.ndarray) -> int:
 
 
 class NativeCoupling:
-    """The context of :func:`coupled_step` for one filament, its markers and lattice.
+    """The context of `coupled_step` for one filament, its markers and lattice.
 
     ``mapping`` is the markers × nodes linear interpolation (two neighbouring nodes per
     marker), ``weight`` the nodal gravity forces; the filament is the structure module's.
     ``pdf_strides`` (x, y, population, in elements) and ``force_shape`` (the Fortran-ordered
     body-force field's) locate the support cells, which must stay in
     ``[2, x_max] x [2, y_max]``.  The C function rebuilds the support itself when a marker's
-    nearest cell changes (:meth:`support` reads it).
+    nearest cell changes (`support` reads it).
     """
 
     def __init__(self, lib: ctypes.CDLL, filament: object, mapping: np.ndarray,
@@ -216,13 +216,13 @@ class NativeCoupling:
 
     @property
     def support_changed(self) -> bool:
-        """Whether the last :meth:`step` rebuilt the support."""
+        """Whether the last `step` rebuilt the support."""
         return bool(self.ctx.support_changed)
 
     def support(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Copies of the support: the markers' nearest cells (m, 2), the support cells
         (x + nx y, increasing), each marker's 9 columns in that list (9 m,), each cell's 9
-        pull offsets (cells, 9) — :meth:`ImmersedBoundary.set_support`'s arguments."""
+        pull offsets (cells, 9) — `ImmersedBoundary.set_support`'s arguments."""
         arrays, count = self._arrays, self.ctx.ncells
         return (arrays["base"].copy(), arrays["cells"][:count].copy(), arrays["col"].copy(),
                 arrays["pull"][:count].copy())

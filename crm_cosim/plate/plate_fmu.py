@@ -11,8 +11,8 @@ as a PNG file ``vorticity_<time>.png`` into that directory at the first communic
 at or after every multiple of the interval (and at the start): a plain-file side channel
 any FMI host can read (crm-cosim records the images into its MCAP log).
 
-Built into the FMU by :mod:`.build`, which ships this package whole (the entry module of
-the FMU imports :class:`plate` from here).
+Built into the FMU by `build`, which ships this package whole (the entry module of
+the FMU imports `plate` from here).
 """
 
 from __future__ import annotations

@@ -15,7 +15,7 @@ Mass ``m`` per unit length is lumped at the nodes (the tip node carries half a s
 The equations of motion are Lagrange's for the angles,
 ``M(theta) theta'' = Q(forces) - K theta + b + centripetal(theta, theta')``, integrated
 by BDF2 with the bending stiffness (and a surrounding flow's immediate reaction, see
-:meth:`Filament.step`) implicit and the configuration-dependent terms extrapolated:
+`Filament.step`) implicit and the configuration-dependent terms extrapolated:
 second order, and stable for the stiff high bending modes that the lattice step cannot
 resolve.
 
@@ -115,7 +115,7 @@ class Filament:
         return state
 
     def set_state(self, state: dict[str, Any]) -> None:
-        """Restore a state from :meth:`get_state`."""
+        """Restore a state from `get_state`."""
         self.theta = np.array(state["theta"], dtype=float)
         self.omega = np.array(state["omega"], dtype=float)
         if "theta_prev" in state:

@@ -24,7 +24,7 @@ IMAGE_NAME = re.compile(r"_(?P<time>[0-9]+(?:\.[0-9]*)?)\.(?P<format>png|jpe?g|w
 class ImageDirectoryRecorder(Observer):
     """Logs the images plant ``plant`` writes into ``directory`` on ``topic``.
 
-    The images stay available as :attr:`images` (``(time, bytes, format)``, in time order)
+    The images stay available as `images` (``(time, bytes, format)``, in time order)
     for figures of the live run.
     """
 

@@ -1,20 +1,20 @@
 """Watching a run while it happens: the Foxglove WebSocket server and the pace of a run.
 
-:class:`LiveView` serves the run over the Foxglove WebSocket protocol with the Foxglove
+`LiveView` serves the run over the Foxglove WebSocket protocol with the Foxglove
 SDK (its server is Rust and runs on its own threads): the recorder hands it every message
 it writes to the log, on the same topics with the same schemas, so a viewer sees exactly
 what the log will hold.  The view has a ``foxglove.Context`` of its own, so it never
 writes into the log.
 
 A viewer that connects late still gets the run's set-up and models: the messages on
-:data:`~crm_cosim.recording.recorder.LATCHED_TOPICS` are kept and sent again whenever a
+`LATCHED_TOPICS` are kept and sent again whenever a
 client subscribes to their topic after they were written.  The SDK's Python API cannot
 address one client (its ``Client`` has no sink id), so viewers already subscribed to that
 topic get that copy again.  A viewer that cannot keep up loses its oldest queued messages
-(the SDK's per-client backlog, :data:`DEFAULT_BACKLOG` messages); the run never waits for
+(the SDK's per-client backlog, `DEFAULT_BACKLOG` messages); the run never waits for
 a viewer.
 
-:class:`Pacer` slows a run to a chosen multiple of real time so that a person can follow.
+`Pacer` slows a run to a chosen multiple of real time so that a person can follow.
 """
 
 from __future__ import annotations
@@ -60,7 +60,7 @@ class Address:
 
 def parse_address(text: str) -> Address:
     """``HOST:PORT``, ``HOST``, ``:PORT`` or ``PORT`` (``[::1]:PORT`` for IPv6) → an
-    :class:`Address`; the missing parts are the defaults.  Port 0 picks a free port."""
+    `Address`; the missing parts are the defaults.  Port 0 picks a free port."""
     text = text.strip()
     host, port_text = DEFAULT_HOST, str(DEFAULT_PORT)
     if text.startswith("["):
@@ -109,7 +109,7 @@ class LiveView(ServerListener):
     """A Foxglove WebSocket server showing one run.
 
     Made before the recorder and given to it (``MCAPRecorder(..., live=view)``); stopped
-    with :meth:`stop` when the run is over.
+    with `stop` when the run is over.
 
     Example::
 

@@ -1,8 +1,8 @@
 """Reading a crm-cosim MCAP log back into numpy arrays, recovering truncated files.
 
-:func:`read_log` scans the file record by record and keeps every complete record, so a
+`read_log` scans the file record by record and keeps every complete record, so a
 file whose writer was killed (no summary, no footer, a half-written chunk) is read as far
-as it goes; :attr:`RunLog.truncation` then says in one line where it stopped.
+as it goes; `RunLog.truncation` then says in one line where it stopped.
 """
 
 from __future__ import annotations
@@ -84,7 +84,7 @@ class RunLog:
 
     Attributes:
         config: the ``/run/config`` message (resolved scenario, versions, seeds).
-        plants: ``/plant/<name>`` as :class:`PlantSeries`.
+        plants: ``/plant/<name>`` as `PlantSeries`.
         crm_state: ``/crm/state`` columns: ``t``, ``label``, ``distance``, ``phase``,
             ``coefficients`` (T, n_features, K), plus ``features``; ``None`` if absent.
         mpc: ``/mpc`` columns (``t`` plus every field; numbers as float arrays, equal-length

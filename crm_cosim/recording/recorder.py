@@ -7,16 +7,16 @@ other controller record topic, ``/model``, ``/events`` (``foxglove.Log``), ``/me
 Messages are JSON with a JSON Schema per channel; ``log_time`` and ``publish_time`` are the
 simulation time in nanoseconds.  Chunks are zstd-compressed; the file gets a summary,
 statistics and chunk/message indexes when the run ends, whether it ended well or not.  A
-writer that is killed leaves a file :func:`crm_cosim.recording.read_log` reads up to the
-last complete chunk.  The header and ``/run/config`` are flushed to disk when the recorder is
-made, and everything written so far (the plant channels, the initial state) at every phase
-start, so even a crash in the first step leaves a readable file that names the run.
+writer that is killed leaves a file [`crm_cosim.recording.read_log`][crm_cosim.recording.read_log]
+reads up to the last complete chunk.  The header and ``/run/config`` are flushed to disk when the
+recorder is made, and everything written so far (the plant channels, the initial state) at every
+phase start, so even a crash in the first step leaves a readable file that names the run.
 
 The file is written by the Foxglove SDK's MCAP writer (Rust, on the official ``mcap``
 crate: about 3x the messages per second of the pure-Python ``mcap`` writer, which the
 project keeps for reading, replay and recovery).  Each recorder has its own
 ``foxglove.Context``, so recorders in one process never see each other's channels.  A
-:class:`~crm_cosim.recording.live.LiveView` given to the recorder gets every message too.
+`LiveView` given to the recorder gets every message too.
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ DEFAULT_CHUNK_SIZE = 256 * 1024
 
 def seconds_to_ns(t: float) -> int:
     """Simulation time in seconds → integer nanoseconds (non-negative, halves rounded up;
-    :meth:`MCAPRecorder.on_step` inlines this formula, ``write_crm_states`` vectorises it)."""
+    `MCAPRecorder.on_step` inlines this formula, ``write_crm_states`` vectorises it)."""
     return max(0, int(t * 1e9 + 0.5))
 
 
@@ -98,8 +98,9 @@ class _PlantChannel:
 class _LogStream:
     """The log file as the MCAP writer sees it.  A failing write, seek or flush (disk
     full, I/O error) is remembered and makes the writer stop (it raises into the writer,
-    which then refuses further writes); :meth:`check` turns it into one :class:`LogError`
-    line for the caller, once, so finishing a run whose log broke does not fail again."""
+    which then refuses further writes); `check` turns it into one
+    [`LogError`][crm_cosim.errors.LogError] line for the caller, once, so finishing a run whose log
+    broke does not fail again."""
 
     def __init__(self, path: Path) -> None:
         self.path = path
@@ -129,7 +130,8 @@ class _LogStream:
         self._guard(self._file.flush)
 
     def check(self) -> None:
-        """Raise the :class:`LogError` of the first failure, if not raised yet."""
+        """Raise the [`LogError`][crm_cosim.errors.LogError] of the first failure, if not raised
+        yet."""
         if self.failed is not None and not self._reported:
             self._reported = True
             raise LogError(f"writing log file {self.path} failed: "
@@ -156,7 +158,7 @@ class MCAPRecorder(Observer):
     that even a run failing before its first step leaves a log.  ``on_end`` records how the
     run ended and finishes the file (summary, indexes, footer); with
     ``finish_on_end=False`` the file stays open for late messages (the summary on
-    ``/metrics``) until :meth:`close`, which also serves callers that never reached the
+    ``/metrics``) until `close`, which also serves callers that never reached the
     orchestrator.  With ``path=None`` nothing is written to disk: the recorder then only
     feeds its ``live`` view (``crm-cosim run --live --no-record``).
 
@@ -428,7 +430,7 @@ class MCAPRecorder(Observer):
 
     def end_run(self, t: float | None = None, error: BaseException | None = None) -> None:
         """Record how the run ended (a ``run_end`` event, and the error); idempotent.  The
-        file stays open for late messages (``/metrics``) until :meth:`close`."""
+        file stays open for late messages (``/metrics``) until `close`."""
         if self._closed or self._ended:
             return
         self._ended = True

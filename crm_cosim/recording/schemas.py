@@ -183,7 +183,7 @@ def _with_types(schema: dict[str, Any], types: set[str]) -> dict[str, Any]:
 
 
 def merge_schemas(a: dict[str, Any], b: dict[str, Any]) -> dict[str, Any]:
-    """The narrowest schema of :func:`infer_schema`'s kind that both ``a`` and ``b`` accept
+    """The narrowest schema of `infer_schema`'s kind that both ``a`` and ``b`` accept
     (an open schema ``{}`` absorbs the other)."""
     if not a or not b:
         return {}
@@ -229,7 +229,7 @@ def to_jsonable(value: Any) -> Any:
 
 
 def dumps(value: Any) -> bytes:
-    """Compact JSON bytes of any value :func:`to_jsonable` accepts."""
+    """Compact JSON bytes of any value `to_jsonable` accepts."""
     return json.dumps(to_jsonable(value), separators=(",", ":"), allow_nan=False).encode()
 
 

@@ -1,11 +1,11 @@
 """Scenarios run and replayed: the composition root over the lower layers.
 
-``run_scenario`` (:mod:`.run`) builds plants, controllers and observers from a validated
-scenario and runs its phases; ``load_replay`` (:mod:`.replay`) rebuilds a run from its
-log. Both feed the same arrays to the same summary (:mod:`.summary`) and figures
-(:mod:`.plots`). Modules: :mod:`.data` (windows and columns), :mod:`.build` (scenario
-tables → objects), :mod:`.fitting`, :mod:`.model_log`, :mod:`.observers`,
-:mod:`.baseline` (the unforced run).
+``run_scenario`` (`run`) builds plants, controllers and observers from a validated
+scenario and runs its phases; ``load_replay`` (`replay`) rebuilds a run from its
+log. Both feed the same arrays to the same summary (`summary`) and figures
+(`plots`). Modules: `data` (windows and columns), `build` (scenario
+tables → objects), `fitting`, `model_log`, `observers`,
+`baseline` (the unforced run).
 """
 
 from crm_cosim.runner.replay import Replay, load_replay, refit

@@ -76,7 +76,7 @@ class ControllerGroup:
 def build_model(spec: ModelSpec, seed: int) -> Any:
     """An unfitted model from its scenario table: a strategy's name is passed as it is (the
     model resolves it), its table becomes the strategy object; ``optimizer`` and
-    ``threshold`` name the optimizer together (see :func:`model_optimizer`)."""
+    ``threshold`` name the optimizer together (see `model_optimizer`)."""
     if spec.type == "crm":
         from crm_cosim.model import ClusterRegressionModel, Decomposition
 
@@ -121,8 +121,8 @@ def build_controller(name: str, spec: ControllerSpec, model: Any, model_spec: Mo
     """The MPC controller of a scenario's ``[controller]`` table: the table is the MPC's
     settings and its ``target`` the target's, bound to the fitted model's clusters (named
     by the model's features); a target the model cannot serve raises
-    :class:`~crm_cosim.control.targets.TargetError`, other settings
-    :class:`~crm_cosim.errors.ControllerError`."""
+    [`TargetError`][crm_cosim.control.targets.TargetError], other settings
+    [`ControllerError`][crm_cosim.errors.ControllerError]."""
     features = [f.split(".", 1)[-1] for f in model_spec.features]
     clusters = ClusterMap.from_model(model, analysis, features) \
         if is_cluster_model(model) else None
@@ -134,7 +134,7 @@ def build_controller(name: str, spec: ControllerSpec, model: Any, model_spec: Mo
 def build_plants(scenario: Scenario, info: dict[str, PlantFileInfo],
                  image_dirs: dict[str, Path] | None = None) -> list[Plant]:
     """One plant per ``[[plants]]`` table: an FMU (its table is the plant's
-    :class:`~crm_cosim.cosim.settings.FMUSettings`), or a recorded log replayed open loop.
+    [`FMUSettings`][crm_cosim.cosim.settings.FMUSettings]), or a recorded log replayed open loop.
 
     ``image_dirs`` gives the directory each plant with ``images`` writes its images to
     (plants without an entry write none: the FMU's directory parameter stays unset).

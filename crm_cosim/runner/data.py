@@ -37,7 +37,7 @@ class RunData:
     them apart.
 
     Attributes:
-        arrays: per plant, its :data:`PlantArrays`.
+        arrays: per plant, its `PlantArrays`.
         names: per plant, its input and output names.
         phases: the phases in the order they ran.
         mpc: per controller, its ``/mpc`` records as columns.

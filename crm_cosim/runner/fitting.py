@@ -118,7 +118,7 @@ def evaluate_model(spec: ModelSpec, model: Any, data: RunData, columns: ModelCol
                    horizon: float | None = None) -> dict[str, Any]:
     """Prediction error and valid prediction time on each test phase that has run, and
     with a ``horizon`` (the longest of the controllers' using the model) each feature's
-    error that far ahead (:func:`~crm_cosim.model.evaluation.prediction_metrics`)."""
+    error that far ahead (`prediction_metrics`)."""
     result = {}
     for phase, start, end in data.phases:
         if phase not in spec.test or end is None:

@@ -1,6 +1,6 @@
 """A Foxglove layout for a scenario's log: scenario in, layout JSON text out.
 
-:func:`foxglove_layout` builds, with the Foxglove SDK's :mod:`foxglove.layouts`, a layout
+`foxglove_layout` builds, with the Foxglove SDK's `foxglove.layouts`, a layout
 whose panels name the scenario's own topics and fields (``crm-cosim layout``; the shipped
 ``docs/layouts/*.json``).  It has three tabs:
 
@@ -15,7 +15,7 @@ whose panels name the scenario's own topics and fields (``crm-cosim layout``; th
   versions, seeds) as raw messages.
 
 The message paths follow Foxglove's message-path syntax: a field whose name is not made of
-letters, digits, ``_`` and ``-`` is written in double quotes (:func:`field`).
+letters, digits, ``_`` and ``-`` is written in double quotes (`field`).
 """
 
 from __future__ import annotations
@@ -56,7 +56,7 @@ def plant_path(plant: str, kind: str, variable: str) -> str:
 def plant_io(scenario: Scenario) -> dict[str, tuple[list[str], list[str]]]:
     """Each plant's inputs and outputs as its log channel has them: the scenario's lists,
     or else the FMU's (or replayed file's) defaults, as the run builds the plants.  Reads
-    each FMU's modelDescription (a :class:`~crm_cosim.errors.ScenarioError` when one is
+    each FMU's modelDescription (a [`ScenarioError`][crm_cosim.errors.ScenarioError] when one is
     missing)."""
     info = check_plant_variables(scenario)
     io: dict[str, tuple[list[str], list[str]]] = {}
@@ -181,7 +181,7 @@ def _controller_panels(scenario: Scenario, io: PlantIO) -> list[fl.Content]:
 
 
 def build_layout(scenario: Scenario, io: PlantIO) -> fl.Layout:
-    """The :class:`foxglove.layouts.Layout` of :func:`foxglove_layout`."""
+    """The `foxglove.layouts.Layout` of `foxglove_layout`."""
     events = fl.LogPanel(title="events", config=fl.LogConfig(topic_to_render="/events"))
     plants = _plant_panels(scenario, io)
     clusters = _cluster_panels(scenario)
@@ -204,7 +204,7 @@ def build_layout(scenario: Scenario, io: PlantIO) -> fl.Layout:
 def foxglove_layout(scenario: Scenario, io: PlantIO | None = None) -> str:
     """The Foxglove layout of ``scenario``'s log as JSON text (indented, one newline at the
     end), for *Layouts → Import from file*.  ``io`` gives each plant's inputs and outputs
-    (default: :func:`plant_io`, which reads the FMUs); with it the function is pure."""
+    (default: `plant_io`, which reads the FMUs); with it the function is pure."""
     if io is None:
         io = plant_io(scenario)
     layout = build_layout(scenario, io)

@@ -59,7 +59,7 @@ class SampleStore(Observer):
 
     def data(self, mpc: dict[str, dict[str, np.ndarray]] | None = None,
              images: dict[str, list[tuple[float, bytes, str]]] | None = None) -> RunData:
-        """Everything stored so far as a :class:`RunData` (views, not copies)."""
+        """Everything stored so far as a `RunData` (views, not copies)."""
         return RunData({p: self.arrays(p) for p in self.names}, dict(self.names),
                        list(self.phases), dict(mpc or {}), dict(images or {}))
 

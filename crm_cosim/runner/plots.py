@@ -99,7 +99,8 @@ def cluster_images(model: Any, arrays: tuple[np.ndarray, np.ndarray, np.ndarray]
 # ---------------------------------------------------------------------------- figures
 def output_directory(path: str | Path, option: str) -> Path:
     """Create the output folder of ``option`` (e.g. ``--plots``) if needed; a path that is a
-    file, or a folder that cannot be created or written, is one :class:`UsageError` line."""
+    file, or a folder that cannot be created or written, is one
+    [`UsageError`][crm_cosim.errors.UsageError] line."""
     import os
 
     directory = Path(path)

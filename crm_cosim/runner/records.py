@@ -1,12 +1,12 @@
 """The typed record of a run's summary.
 
-:class:`RunSummary` is what :func:`~crm_cosim.runner.run.run_scenario` returns as
+`RunSummary` is what `run_scenario` returns as
 ``result.summary`` and what ``replay`` recomputes from a log.  Its top-level fields are
 typed; the per-phase, per-model and per-controller tables stay JSON tables (their keys
 depend on the scenario: a lobe target adds ``lobe_switches``, a cluster model
 ``residence``), because that is how the log's ``/metrics`` and a sweep's columns
-(``controllers.<name>.J``) address them.  :meth:`RunSummary.to_dict` is exactly the JSON
-written to ``/metrics``; :meth:`RunSummary.from_dict` reads it back.
+(``controllers.<name>.J``) address them.  `RunSummary.to_dict` is exactly the JSON
+written to ``/metrics``; `RunSummary.from_dict` reads it back.
 """
 
 from __future__ import annotations

@@ -103,7 +103,7 @@ def default_log_path(scenario: Scenario, now: _dt.datetime | None = None) -> Pat
 
 @dataclass
 class RunResult:
-    """What :func:`run_scenario` returns."""
+    """What `run_scenario` returns."""
 
     summary: RunSummary
     log_path: Path | None
@@ -147,11 +147,11 @@ def run_scenario(scenario: Scenario, log_path: str | Path | None = None, *, reco
                  live: LiveView | None = None, pace: float | None = None) -> RunResult:
     """Run every phase of a validated scenario; returns the summary.
 
-    Raises the run's :class:`CrmCosimError` (the log is finished first, with the error as
-    an event); Ctrl-C (SIGINT) stops at the next step and raises :class:`RunInterrupted`.
-    Python warnings raised during a recorded run are written to ``/events``.  ``live``
-    shows every message of the log to Foxglove viewers as it is written (also without
-    ``record``); ``pace`` holds the run to that multiple of real time.
+    Raises the run's [`CrmCosimError`][crm_cosim.errors.CrmCosimError] (the log is finished first,
+    with the error as an event); Ctrl-C (SIGINT) stops at the next step and raises
+    [`RunInterrupted`][crm_cosim.errors.RunInterrupted]. Python warnings raised during a recorded
+    run are written to ``/events``.  ``live`` shows every message of the log to Foxglove viewers as
+    it is written (also without ``record``); ``pace`` holds the run to that multiple of real time.
     """
     sink = WarningsToLog()
     with warnings.catch_warnings():
@@ -459,5 +459,5 @@ def write_run_plots(directory: str | Path, scenario: Scenario, run: _Run) -> lis
 
 
 def run_data(run: _Run) -> RunData:
-    """The live run's signals, ``/mpc`` records and images as one :class:`RunData`."""
+    """The live run's signals, ``/mpc`` records and images as one `RunData`."""
     return run.store.data(mpc_columns(run), {r.plant: r.images for r in run.image_recorders})

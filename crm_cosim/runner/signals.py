@@ -1,7 +1,7 @@
 """The plant's signals over a controller's windows: what a flow user asks first.
 
 For every recorded output and input of a plant: the mean, the standard deviation and the
-dominant frequency (:func:`crm_cosim.control.metrics.dominant_frequency`, the spectral
+dominant frequency (`crm_cosim.control.metrics.dominant_frequency`, the spectral
 peak) over time windows (every step in them: its input and the output at its end), and
 the change of each output against a baseline over another set of steps (the unforced run
 over the same windows, or a phase such as the plate's unactuated ``baseline``):
@@ -10,7 +10,7 @@ frequencies.  A plant with a ``C_mu`` output (the plate's momentum coefficient) 
 mean like every other output.
 
 One mechanism for the summary of ``crm-cosim run`` and ``replay`` (and so the log's
-``/metrics``) and for :mod:`crm_cosim.plate.compare`.
+``/metrics``) and for `crm_cosim.plate.compare`.
 """
 
 from __future__ import annotations
@@ -65,7 +65,7 @@ def signal_statistics(parts: Sequence[Samples], names: PlantNames, plant: str = 
                       ) -> dict[str, Any]:
     """Mean, standard deviation (population) and dominant frequency (per unit of the time
     axis) of every output and input over the windows' steps ``parts``
-    (:func:`window_samples`).
+    (`window_samples`).
 
     Returns ``{"plant", "samples", "duration", "outputs": {name: {"mean", "std",
     "frequency"}}, "inputs": {...}}``; ``duration`` is the time the steps span.
@@ -87,7 +87,7 @@ def signal_statistics(parts: Sequence[Samples], names: PlantNames, plant: str = 
 
 
 def signal_change(signals: dict[str, Any], baseline: dict[str, Any]) -> dict[str, Any]:
-    """Each output's change against ``baseline`` (both from :func:`signal_statistics`):
+    """Each output's change against ``baseline`` (both from `signal_statistics`):
     ``mean`` (difference), ``mean_percent`` (the difference in per cent of the baseline
     mean's magnitude, 100 (mean/mean_b − 1) for a positive one such as C_L, C_D; NaN for a
     zero baseline mean), ``std_ratio`` (NaN for a zero baseline spread) and
@@ -128,7 +128,7 @@ def compare_with_baseline(figures: dict[str, Any]) -> None:
 
 def baseline_signals(figures: dict[str, Any]) -> dict[str, Any] | None:
     """The signals ``figures["signals"]`` were compared with (see
-    :func:`compare_with_baseline`), or ``None``."""
+    `compare_with_baseline`), or ``None``."""
     baseline = (figures.get("signals") or {}).get("baseline")
     if baseline is None:
         return None

@@ -31,12 +31,12 @@ def summarize(scenario: Scenario, data: RunData, models: dict[str, Any],
               ) -> RunSummary:
     """The run summary from arrays (the same for a live run and a replayed log).
 
-    ``unforced`` holds the unforced baseline runs of :func:`unforced_baselines`; a
+    ``unforced`` holds the unforced baseline runs of `unforced_baselines`; a
     controller whose windows all have one gets an ``unforced`` entry with the same figures
     (J against the same reference, time to stay, lobe switches where the target has lobes,
     residence times, the plant's signals).  Every controller gets ``signals``: mean,
     standard deviation and dominant frequency of each output and input of its model's
-    plant over its windows (:mod:`crm_cosim.runner.signals`), compared with its
+    plant over its windows (`crm_cosim.runner.signals`), compared with its
     ``baseline_phase`` or else the unforced run.
     """
     phases = data.phases
@@ -112,7 +112,7 @@ def summarize(scenario: Scenario, data: RunData, models: dict[str, Any],
 def phase_signals(data: RunData) -> dict[str, dict[str, Any]]:
     """Per finished phase and plant: mean, standard deviation and dominant frequency of
     every output and input over the phase's steps (what an open-loop study, such as a
-    sweep of forcings, compares; :func:`crm_cosim.runner.signals.signal_statistics`)."""
+    sweep of forcings, compares; `crm_cosim.runner.signals.signal_statistics`)."""
     out: dict[str, dict[str, Any]] = {}
     for name, start, end in data.phases:
         if end is None:

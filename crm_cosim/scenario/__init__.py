@@ -1,11 +1,11 @@
-"""Scenario files: TOML → a validated :class:`Scenario`.
+"""Scenario files: TOML → a validated `Scenario`.
 
 A scenario describes a whole experiment: the plants (built-in or any FMU), the
 communication step, an ordered list of phases (each an excitation signal or a controller),
 the model(s) fitted on named phases, the controller(s) and their targets, seeds and the
-log path.  Every mistake is reported as one :class:`~crm_cosim.errors.ScenarioError` line
-naming the file, the key path and what was expected.  Modules: :mod:`.schema` (the
-tables), :mod:`.load` (file, overrides, error lines), :mod:`.checks` (across keys and
+log path.  Every mistake is reported as one [`ScenarioError`][crm_cosim.errors.ScenarioError] line
+naming the file, the key path and what was expected.  Modules: `schema` (the
+tables), `load` (file, overrides, error lines), `checks` (across keys and
 against the FMUs).
 
 Example::

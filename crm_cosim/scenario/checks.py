@@ -1,6 +1,6 @@
 """Checks across keys (references between phases, models and controllers; periods and
 sizes) and against the FMUs a scenario names (files, binaries, variables), using
-:mod:`crm_cosim.cosim.fmi` only."""
+`crm_cosim.cosim.fmi` only."""
 
 from __future__ import annotations
 
@@ -157,7 +157,7 @@ def resolve_fmu_path(scenario: Scenario, plant: PlantSpec) -> Path:
 
 
 def plant_file(scenario: Scenario, plant: PlantSpec) -> Path:
-    """The file a plant runs from: its FMU (see :func:`resolve_fmu_path`) or the log it
+    """The file a plant runs from: its FMU (see `resolve_fmu_path`) or the log it
     replays, relative to the scenario file."""
     if plant.fmu is not None:
         return resolve_fmu_path(scenario, plant)
@@ -226,7 +226,7 @@ def _replay_columns(scenario: Scenario, index: int, plant: PlantSpec) -> PlantFi
 def plant_variables(scenario: Scenario) -> dict[str, PlantFileInfo]:
     """Per plant: its FMU path, FMI version and variable names by causality.
 
-    Raises :class:`ScenarioError` for a missing or unreadable FMU.
+    Raises [`ScenarioError`][crm_cosim.errors.ScenarioError] for a missing or unreadable FMU.
     """
     from crm_cosim.cosim.fmi import missing_binary, read_fmu
     from crm_cosim.errors import FMUError

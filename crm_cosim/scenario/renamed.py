@@ -1,7 +1,7 @@
 """Keys and values renamed so that one concept has one name in TOML, Python, the log and the
 docs.  A scenario file with old names gets one line naming every new one (and
 ``crm-cosim migrate FILE`` rewrites them); a log written before the rename is read with
-its old names translated (:func:`migrate`)."""
+its old names translated (`migrate`)."""
 
 from __future__ import annotations
 

@@ -33,7 +33,7 @@ from crm_cosim.control.targets import (  # noqa: F401 - the target tables, re-ex
 
 
 def built_in_plants() -> tuple[str, ...]:
-    """Names of the built-in FMUs (from the registry in :mod:`crm_cosim.builtin`)."""
+    """Names of the built-in FMUs (from the registry in `crm_cosim.builtin`)."""
     from crm_cosim import builtin
 
     return builtin.registered_fmus()
@@ -174,11 +174,11 @@ class PlantSpec(FMUSettings):
     (fixed step ``integrator_step``, default the communication step).
 
     ``images`` (an FMU plant only) records the image files the FMU writes, see
-    :class:`ImagesSpec`.
+    `ImagesSpec`.
 
     ``isolation`` runs the FMU in the run's process (``"none"``) or in a worker process of
     its own (``"process"``), where a crash, an ``exit()`` or a hang of the FMU fails the
-    run with one line instead of ending it; see :attr:`resolved_isolation` for the default.
+    run with one line instead of ending it; see `resolved_isolation` for the default.
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True,
@@ -600,7 +600,7 @@ class Scenario(_Spec):
 
 def scenario_json_schema() -> dict[str, Any]:
     """The JSON Schema (draft 2020-12) of scenario files, for editors (``crm-cosim schema``)
-    and the documentation's key table: :class:`Scenario`'s, less ``source``, which the
+    and the documentation's key table: `Scenario`'s, less ``source``, which the
     loader sets and a file must not."""
     schema = Scenario.model_json_schema()
     schema["properties"].pop("source")

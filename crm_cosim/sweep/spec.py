@@ -177,7 +177,7 @@ def _key_of(loc: Sequence[Any]) -> str:
 
 
 def load_sweep(path: str | Path) -> SweepSpec:
-    """Read and validate a sweep file; a problem is one :class:`SweepError` line naming
+    """Read and validate a sweep file; a problem is one `SweepError` line naming
     the file and the key."""
     path = Path(path)
     try:

@@ -79,8 +79,8 @@ def write_figures(spec: Any, rows: list[dict[str, Any]], folder: Path) -> list[P
 
 def read_sweep(path: str | Path) -> Any:
     """A sweep's table as a pandas ``DataFrame`` (one row per run; the ``log`` column is
-    each run's MCAP log, which :func:`crm_cosim.recording.read_log` reads).  ``path`` is
-    the sweep's folder, its ``results.parquet`` or its ``results.csv``."""
+    each run's MCAP log, which [`crm_cosim.recording.read_log`][crm_cosim.recording.read_log]
+    reads).  ``path`` is the sweep's folder, its ``results.parquet`` or its ``results.csv``."""
     import pandas as pd
 
     path = Path(path)

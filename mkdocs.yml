@@ -1,8 +1,8 @@
-# The documentation site: `python -m mkdocs build --strict -f docs/mkdocs.yml`
+# The documentation site: `python -m mkdocs build` (or `serve`) from the repository's root
 # (tests/docs/test_site.py builds it so a broken link or API reference fails).
 site_name: crm-cosim
 site_description: Cluster regression model control of FMU plants, recorded to MCAP.
-docs_dir: manual
+docs_dir: docs/manual
 strict: true
 
 theme:
@@ -28,7 +28,7 @@ nav:
 
 # the scenario key table of scenarios.md is generated from the schema's descriptions
 hooks:
-  - scenario_keys.py
+  - docs/scenario_keys.py
 
 validation:
   omitted_files: warn
@@ -49,9 +49,14 @@ plugins:
       default_handler: python
       handlers:
         python:
-          paths: [..]
+          paths: [.]
           options:
-            docstring_style: sphinx
+            docstring_style: google
+            extensions:
+              - docs/griffe_pydantic_fields.py:PydanticFields
+            merge_init_into_class: true
+            show_signature_annotations: true
+            separate_signature: true
             show_source: false
             show_root_heading: true
             members_order: source
