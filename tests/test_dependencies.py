@@ -16,11 +16,24 @@ from packaging.version import Version
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def declared() -> list[Requirement]:
-    """Direct dependencies and the ``test`` extra."""
+def extra(name: str) -> list[Requirement]:
+    """The requirements of one optional-dependencies extra."""
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
-    lines = project["dependencies"] + project["optional-dependencies"]["test"]
-    return [Requirement(line) for line in lines]
+    return [Requirement(line) for line in project["optional-dependencies"][name]]
+
+
+def declared() -> list[Requirement]:
+    """Direct dependencies and the ``docs`` and ``test`` extras."""
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    return [Requirement(line) for line in project["dependencies"]] + extra("docs") + extra("test")
+
+
+def test_the_test_extra_installs_the_docs_extra():
+    """``pip install -e ".[test]"`` (CI) installs what the site's build needs, at the same
+    ranges as ``.[docs]``."""
+    test = {str(requirement) for requirement in extra("test")}
+    for requirement in extra("docs"):
+        assert str(requirement) in test, f"{requirement} is in the docs extra, not in test"
 
 
 def pins(name: str) -> dict[str, Version]:
