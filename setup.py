@@ -1,8 +1,11 @@
-"""Package layout that pyproject.toml cannot express: ship ``fmus/`` as package data.
+"""Package layout that pyproject.toml cannot express: ship ``fmus/`` and ``scenarios/`` as
+package data.
 
 The sources of the C FMUs live in ``fmus/<name>/`` at the top of the repository; they are
 installed as ``crm_cosim/fmu_sources/<name>/`` so that ``crm_cosim.builtin`` can build the
 FMUs after a plain (non-editable) ``pip install .``.  Build outputs are excluded.  The
+shipped scenarios (``scenarios/*.toml``, ``scenarios/sweeps/*.toml``) are installed as
+``crm_cosim/scenarios/`` (``crm_cosim.builtin.shipped``: ``crm-cosim scenarios``).  The
 plate case study (``crm_cosim/plate``) ships its C source (``coupling.c``), its README and
 its force log (``data/*.csv``) as package data.
 """
@@ -28,8 +31,10 @@ def fmu_source_files() -> list[str]:
 
 
 setup(
-    packages=find_packages(include=["crm_cosim", "crm_cosim.*"]) + ["crm_cosim.fmu_sources"],
-    package_dir={"crm_cosim.fmu_sources": "fmus"},
+    packages=find_packages(include=["crm_cosim", "crm_cosim.*"])
+    + ["crm_cosim.fmu_sources", "crm_cosim.scenarios"],
+    package_dir={"crm_cosim.fmu_sources": "fmus", "crm_cosim.scenarios": "scenarios"},
     package_data={"crm_cosim.fmu_sources": fmu_source_files(),
+                  "crm_cosim.scenarios": ["*.toml", "sweeps/*.toml"],
                   "crm_cosim.plate": ["*.c", "README.md", "data/*.csv"]},
 )

@@ -67,7 +67,8 @@ def _examples(*lines: str) -> str:
 
 def _scenario_arguments(parser: argparse.ArgumentParser) -> None:
     """The scenario file and its ``--set`` overrides (``run``, ``validate``, ``layout``)."""
-    parser.add_argument("scenario", help="scenario TOML file")
+    parser.add_argument("scenario", help="scenario TOML file, or the name of a shipped "
+                                         "scenario ('crm-cosim scenarios' lists them)")
     parser.add_argument("--set", dest="overrides", action="append", default=[],
                         metavar="KEY=VALUE",
                         help="override a scenario value, KEY a dotted path, VALUE in TOML "
@@ -79,7 +80,8 @@ def _build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="crm-cosim",
         description="Cluster regression model control of FMU plants, recorded to MCAP.",
-        epilog=_examples("crm-cosim run scenarios/lorenz_fixed_point.toml",
+        epilog=_examples("crm-cosim scenarios",
+                         "crm-cosim run lorenz_fixed_point",
                          "crm-cosim replay logs/lorenz_fixed_point.mcap --plots figures",
                          "crm-cosim fmu info lorenz",
                          "crm-cosim <command> --help"))
@@ -90,10 +92,9 @@ def _build_parser() -> argparse.ArgumentParser:
         "run", help="run a scenario: excite, identify, validate, control",
         description="Run every phase of a scenario, print the summary and write one MCAP log.",
         epilog=_examples(
-            "crm-cosim run scenarios/lorenz_fixed_point.toml",
-            "crm-cosim run scenarios/lorenz_fixed_point.toml --set model.n_clusters=8 "
-            "-o logs/k8.mcap",
-            "crm-cosim run scenarios/lorenz_hopping.toml --live --pace 1"))
+            "crm-cosim run lorenz_fixed_point",
+            "crm-cosim run my_scenario.toml --set model.n_clusters=8 -o logs/k8.mcap",
+            "crm-cosim run lorenz_hopping --live --pace 1"))
     _scenario_arguments(run)
     run.add_argument("-o", "--output", metavar="LOG",
                      help="the MCAP log to write (default: the scenario's log key, else "
@@ -128,6 +129,22 @@ def _build_parser() -> argparse.ArgumentParser:
     migrate.add_argument("scenario", help="scenario TOML file")
     migrate.add_argument("-o", "--output", metavar="FILE",
                          help="write the migrated scenario into FILE (default: in place)")
+
+    scenarios = sub.add_parser(
+        "scenarios", help="list the shipped scenarios, or copy them into a folder",
+        description="List the scenarios and sweeps that ship with crm-cosim (name and "
+                    "description), or copy one of them, or all, into a folder to edit. "
+                    "'crm-cosim run NAME' runs a shipped scenario as it is.",
+        epilog=_examples("crm-cosim scenarios",
+                         "crm-cosim scenarios --copy lorenz_hopping -o my_scenarios",
+                         "crm-cosim scenarios --copy all -o my_scenarios"))
+    scenarios.add_argument("--copy", metavar="NAME|all",
+                           help="copy the shipped scenario or sweep NAME (sweeps/NAME), or "
+                                "all of them (the folder's layout kept)")
+    scenarios.add_argument("-o", "--output", metavar="DIR",
+                           help="the folder to copy into (default: the working directory)")
+    scenarios.add_argument("--force", action="store_true",
+                           help="overwrite files that exist already")
 
     sweep = sub.add_parser(
         "sweep", help="run a scenario many times, varying keys, on a Dask cluster",
@@ -235,6 +252,7 @@ def _dispatch(args: argparse.Namespace) -> int:
     return {"replay": commands.replay_command, "validate": commands.validate_command,
             "run": commands.run_command, "schema": commands.schema_command,
             "layout": commands.layout_command, "migrate": commands.migrate_command,
+            "scenarios": commands.scenarios_command,
             "sweep": commands.sweep_command}[args.command](args)
 
 

@@ -1,5 +1,5 @@
-"""The CLI's commands (``validate``, ``migrate``, ``run``, ``sweep``, ``replay``,
-``fmu build``, ``fmu info``, ``schema``, ``layout``):
+"""The CLI's commands (``validate``, ``migrate``, ``run``, ``scenarios``, ``sweep``,
+``replay``, ``fmu build``, ``fmu info``, ``schema``, ``layout``):
 arguments in, a summary printed, an exit code out; the work itself is the runner's and the
 built-in registry's."""
 
@@ -10,7 +10,13 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
-from crm_cosim.errors import RunInterrupted, UsageError
+from crm_cosim.builtin.shipped import (
+    copy_shipped,
+    find_shipped_scenario,
+    shipped_scenarios,
+    shipped_sweeps,
+)
+from crm_cosim.errors import RunInterrupted, ScenarioError, UsageError
 from crm_cosim.interrupts import ignore_further_interrupts
 from crm_cosim.model.base import is_cluster_model
 from crm_cosim.runner.fitting import k_selection_curve
@@ -33,9 +39,30 @@ from crm_cosim.scenario import (
 
 
 # ------------------------------------------------------------------------- CLI
+def scenario_file(text: str) -> str:
+    """A command's scenario argument as a file: the path when it exists, else the shipped
+    scenario of that name (``lorenz_hopping``); a name that is neither is a
+    [`ScenarioError`][crm_cosim.errors.ScenarioError] with the closest shipped name."""
+    if Path(text).exists():
+        return text
+    if "/" not in text and "\\" not in text:
+        shipped = find_shipped_scenario(text)
+        if shipped is not None:
+            return str(shipped)
+        import difflib
+
+        names = [scenario.name for scenario in shipped_scenarios()]
+        close = difflib.get_close_matches(text.removesuffix(".toml"), names, n=1, cutoff=0.6)
+        if close:
+            raise ScenarioError(f"{text}: no scenario file, and no shipped scenario of that "
+                                f"name; did you mean {close[0]!r}? ('crm-cosim scenarios' "
+                                "lists them)")
+    return text
+
+
 def validate_command(args: Any) -> int:
     """``crm-cosim validate <file>``: check the scenario (and its FMUs) without running."""
-    scenario = load_scenario(args.scenario, overrides=args.overrides)
+    scenario = load_scenario(scenario_file(args.scenario), overrides=args.overrides)
     print(f"{args.scenario}: ok — {len(scenario.plants)} plant(s), {len(scenario.phases)} "
           f"phase(s), {scenario.duration:g} {scenario.time_unit} simulated at step "
           f"{scenario.step_size:g} {scenario.time_unit}")
@@ -78,8 +105,9 @@ def migrate_command(args: Any) -> int:
 
 
 def run_command(args: Any) -> int:
-    """``crm-cosim run <file>``: run a scenario, print the summary."""
-    scenario = load_scenario(args.scenario, overrides=args.overrides)
+    """``crm-cosim run <file>``: run a scenario (a file, or a shipped one by name), print the
+    summary."""
+    scenario = load_scenario(scenario_file(args.scenario), overrides=args.overrides)
     if args.plots:  # before the run, so a bad folder costs nothing
 
         output_directory(args.plots, "--plots")
@@ -118,6 +146,25 @@ def _start_live_view(text: str) -> Any:
     print(f"crm-cosim: live view on {view.url} (Foxglove: Open connection, Foxglove "
           "WebSocket)", file=sys.stderr, flush=True)
     return view
+
+
+def scenarios_command(args: Any) -> int:
+    """``crm-cosim scenarios [--copy NAME|all -o DIR]``: list the shipped scenarios and
+    sweeps (name and description), or copy one or all of them into a folder."""
+    if args.copy is None:
+        if args.output is not None:
+            raise UsageError("scenarios: -o/--output needs --copy NAME|all")
+        for title, found in (("scenarios (crm-cosim run NAME)", shipped_scenarios()),
+                             ("sweeps (copy them, then crm-cosim sweep FILE)", shipped_sweeps())):
+            print(f"{title}:")
+            width = max(len(item.name) for item in found)
+            for item in found:
+                print(f"  {item.name:<{width}}  {item.description}")
+        return 0
+    written = copy_shipped(args.copy, args.output or ".", overwrite=args.force)
+    for path in written:
+        print(f"wrote {path}")
+    return 0
 
 
 def sweep_command(args: Any) -> int:
@@ -290,7 +337,8 @@ def layout_command(args: Any) -> int:
     """``crm-cosim layout <file> [--output FILE]``: the scenario's Foxglove layout."""
     from crm_cosim.runner.layout import foxglove_layout
 
-    text = foxglove_layout(load_scenario(args.scenario, overrides=args.overrides))
+    text = foxglove_layout(load_scenario(scenario_file(args.scenario),
+                                         overrides=args.overrides))
     return _write_output(text, args.output, "layout")
 
 

@@ -4,12 +4,11 @@ compiler is used.
 One home for both, so the MPC's compiled NLP, the built-in FMUs and the plate's coupling
 and spin-up checkpoints agree:
 
-* `cache_dir` — ``$CRM_COSIM_CACHE_DIR/<part>`` when that is set, else the
-  platform's per-user cache: ``$XDG_CACHE_HOME/crm-cosim/<part>`` (default
-  ``~/.cache/crm-cosim/<part>``) on Linux and other Unixes, ``~/Library/Caches/crm-cosim``
-  on macOS, ``%LOCALAPPDATA%\\crm-cosim`` on Windows;
-* `c_compiler` — ``$CC`` (a command with arguments, as make reads it) when it is set,
-  else the first of ``cc``, ``gcc`` and ``clang`` on the ``PATH``.
+* `cache_dir` — ``$CRM_COSIM_CACHE_DIR/<part>`` when that is set, else the platform's per-user
+  cache: ``$XDG_CACHE_HOME/crm-cosim/<part>`` (default ``~/.cache/crm-cosim/<part>``) on Linux and
+  other Unixes, ``~/Library/Caches/crm-cosim`` on macOS, ``%LOCALAPPDATA%\\crm-cosim`` on Windows;
+* `c_compiler` — ``$CC`` (a command with arguments, as make reads it) when it is set, else the first
+  of ``cc``, ``gcc`` and ``clang`` on the ``PATH``.
 
 The module imports only the standard library: the plate FMU ships it and runs it in a
 host where crm-cosim is not installed.

@@ -22,13 +22,13 @@ Where the builders come from:
 
 * ``lorenz`` (C, compiled) registers here, with `register_fmu`;
 * every other FMU registers as a plugin: an entry point in the group ``crm_cosim.fmus``
-  (`ENTRY_POINT_GROUP`) of any installed distribution, named after the FMU and
-  naming its [`BuiltInFMU`][crm_cosim.builtin.registry.BuiltInFMU] (``plate =
-  "crm_cosim.plate.build:FMU"`` in crm-cosim's own ``pyproject.toml``: the plate case study of
-  `crm_cosim.plate`, packed with PythonFMU).  An entry point is loaded when its name is first asked
-  for ([`get_fmu_spec`][crm_cosim.builtin.registry.get_fmu_spec]), so the registry imports no plugin
-  by name and listing the names imports none.  A name registered with `register_fmu` wins over an
-  entry point.
+  (`ENTRY_POINT_GROUP`) of any installed distribution, named after the FMU and naming its
+  [`BuiltInFMU`][crm_cosim.builtin.registry.BuiltInFMU] (``plate = "crm_cosim.plate.build:FMU"`` in
+  crm-cosim's own ``pyproject.toml``: the plate case study of `crm_cosim.plate`, packed with
+  PythonFMU).  An entry point is loaded when its name is first asked for
+  ([`get_fmu_spec`][crm_cosim.builtin.registry.get_fmu_spec]), so the registry imports no plugin by
+  name and listing the names imports none.  A name registered with `register_fmu` wins over an entry
+  point.
 """
 
 from __future__ import annotations

@@ -1,13 +1,13 @@
 """Closed-loop metrics computed from a run's arrays (pure numpy).
 
-* `kaiser_cost` — Kaiser et al. (2018)'s closed-loop cost
-  ``J = Σ_t (x_t−x_ref)ᵀQ(x_t−x_ref) + R_Δu (u_t−u_{t−1})² + R_u u_t²``;
-* `time_to_reach` / `time_to_stay` — first entry into, and final entry into
-  (reach *and stay*), a ball around the target (a point or a reference per sample);
-  `time_to_cluster` — first sample in the target cluster;
+* `kaiser_cost` — Kaiser et al. (2018)'s closed-loop cost ``J = Σ_t (x_t−x_ref)ᵀQ(x_t−x_ref) + R_Δu
+  (u_t−u_{t−1})² + R_u u_t²``;
+* `time_to_reach` / `time_to_stay` — first entry into, and final entry into (reach *and stay*), a
+  ball around the target (a point or a reference per sample); `time_to_cluster` — first sample in
+  the target cluster;
 * `input_effort` — ``Σ u²`` (optionally × dt);
-* `lobe_switches` — sign changes of one feature with a hysteresis band, and
-  `community_switches` — changes of the community of the assigned cluster;
+* `lobe_switches` — sign changes of one feature with a hysteresis band, and `community_switches` —
+  changes of the community of the assigned cluster;
 * `residence_times` — fraction of time per cluster and mean visit duration;
 * `dominant_frequency` — the spectral peak of one feature (frequency shift).
 """

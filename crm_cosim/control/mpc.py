@@ -3,19 +3,17 @@
 [`ClusterMPC`][crm_cosim.control.mpc.ClusterMPC] builds, once, a small NLP in CasADi from the arrays
 of a [`PolynomialDynamics`][crm_cosim.model.dynamics.PolynomialDynamics] (the CRM, SINDYc or DMDc):
 
-* decision variables (``formulation="single_shooting"``): the ``n_c`` input moves
-  ``u_0 … u_{n_c-1}``; after ``n_c`` the last move is held up to the prediction horizon
-  ``n_p``.  With ``formulation="multiple_shooting"`` the predicted states are decision
-  variables too and the model's step is an equality constraint per sample, ordered stage
-  by stage (``u_0, s_1, u_1, s_2, …``) so that the Hessian is block diagonal and the
-  solver's work grows about linearly with ``n_p`` (see `ClusterMPC._multiple_shooting`);
-  ``formulation="auto"`` (the default) picks single shooting below ``n_p = 20`` and
-  multiple shooting from there on;
-* compilation (``jit``): the multiple-shooting NLP is one stage function mapped over the
-  horizon, so its C code stays small whatever ``n_p``; by default it is compiled with the
-  system C compiler (a few seconds, once: the compiled code is cached on disk, see
-  `crm_cosim.control.compiled`) and falls back to CasADi's virtual machine when there
-  is no working compiler;
+* decision variables (``formulation="single_shooting"``): the ``n_c`` input moves ``u_0 …
+  u_{n_c-1}``; after ``n_c`` the last move is held up to the prediction horizon ``n_p``.  With
+  ``formulation="multiple_shooting"`` the predicted states are decision variables too and the
+  model's step is an equality constraint per sample, ordered stage by stage (``u_0, s_1, u_1, s_2,
+  …``) so that the Hessian is block diagonal and the solver's work grows about linearly with ``n_p``
+  (see `ClusterMPC._multiple_shooting`); ``formulation="auto"`` (the default) picks single shooting
+  below ``n_p = 20`` and multiple shooting from there on;
+* compilation (``jit``): the multiple-shooting NLP is one stage function mapped over the horizon, so
+  its C code stays small whatever ``n_p``; by default it is compiled with the system C compiler (a
+  few seconds, once: the compiled code is cached on disk, see `crm_cosim.control.compiled`) and
+  falls back to CasADi's virtual machine when there is no working compiler;
 * prediction: the model's own discretisation — RK4 with ``rk4_substeps`` sub-steps per
   ``period`` (the sample time) for continuous dynamics, ``period/dt`` applications of the
   map for a discrete model;
@@ -32,8 +30,8 @@ of a [`PolynomialDynamics`][crm_cosim.model.dynamics.PolynomialDynamics] (the CR
 * parameters (current latent state, target trajectory, previous input) are NLP parameters,
   so the solver is built once and every solve is warm-started from the previous plan
   shifted by one sample;
-* the prediction runs in the exact reduced coordinates the library and the read-out
-  depend on (see `ClusterMPC._reduction`).
+* the prediction runs in the exact reduced coordinates the library and the read-out depend on (see
+  `ClusterMPC._reduction`).
 
 A solve never raises on a numerical failure: when the solver fails, exceeds its cap or
 returns non-finite numbers, the *fallback* applies — the previous plan shifted by one

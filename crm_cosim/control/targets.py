@@ -1,5 +1,8 @@
 """Control targets: what the MPC steers to, and when (paper Section 3.1, Appendix D5–D6).
 
+Why this module is long: each kind's settings and the bound target its ``bind`` makes are
+read together, and every class documents its parameters for the API reference.
+
 A target has two parts:
 
 * its **settings**, one class per kind, validated once, each attribute documented by its
@@ -7,25 +10,22 @@ A target has two parts:
   validates into exactly the objects the controller takes —
 
   - [`PointTarget`][crm_cosim.control.targets.PointTarget]: a point in feature space (fixed point,
-  off-attractor point);
+    off-attractor point);
   - [`ClusterTarget`][crm_cosim.control.targets.ClusterTarget]: a cluster's centroid;
   - [`FeatureGoalTarget`][crm_cosim.control.targets.FeatureGoalTarget]: the cluster with the
-  highest/lowest value of a feature
-    (high lift / low drag);
+    highest/lowest value of a feature (high lift / low drag);
   - [`LobeTarget`][crm_cosim.control.targets.LobeTarget]: hopping around the clusters of one
-  community ("lobe control");
+    community ("lobe control");
   - [`HoppingTarget`][crm_cosim.control.targets.HoppingTarget]: a sequence of clusters, switching to
-  the next when the current
-    one is reached (the plant is assigned to it, or within ``reach_distance`` of its
-    centroid) or after ``dwell_time``, optionally cycling;
+    the next when the current one is reached (the plant is assigned to it, or within
+    ``reach_distance`` of its centroid) or after ``dwell_time``, optionally cycling;
   - [`FlipperTarget`][crm_cosim.control.targets.FlipperTarget]: no input until the plant enters the
-  flipper cluster, then MPC
-    to a cluster (paper Fig. 3B);
+    flipper cluster, then MPC to a cluster (paper Fig. 3B);
 
 * the **bound target** that follows the plant during a run, made by one mechanism:
-  ``settings.bind(clusters)`` resolves the settings against a fitted model's
-  `ClusterMap` (its centroids, communities, flippers
-  and feature names) and returns a [`BoundTarget`][crm_cosim.control.targets.BoundTarget]: a
+  ``settings.bind(clusters)`` resolves the settings against a fitted model's `ClusterMap` (its
+  centroids, communities, flippers and feature names) and returns a
+  [`BoundTarget`][crm_cosim.control.targets.BoundTarget]: a
   [`FixedTarget`][crm_cosim.control.targets.FixedTarget] (point, cluster, feature goal), a
   [`TourTarget`][crm_cosim.control.targets.TourTarget] (hopping, lobe) or a
   [`TriggeredTarget`][crm_cosim.control.targets.TriggeredTarget] (flipper).  Each sample the

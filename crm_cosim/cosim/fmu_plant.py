@@ -7,13 +7,11 @@ the plants it makes.
 `Plant` the orchestrator steps alike:
 
 * `CoSimulationPlant` (``kind = "cs"``): the FMU steps itself;
-* `ModelExchangePlant` (``kind = "me"``): the plant integrates the FMU between
-  communication points with the inputs held, by an
-  [`Integrator`][crm_cosim.cosim.integrators.Integrator] (CVODE, RK4 or your own), and handles
-  its time, state and step events;
+* `ModelExchangePlant` (``kind = "me"``): the plant integrates the FMU between communication points
+  with the inputs held, by an [`Integrator`][crm_cosim.cosim.integrators.Integrator] (CVODE, RK4 or
+  your own), and handles its time, state and step events;
 * [`IsolatedPlant`][crm_cosim.cosim.isolated_plant.IsolatedPlant] (``isolation = "process"``):
-either
-  of the two, in a worker process of its own.
+  either of the two, in a worker process of its own.
 
 The first two load the FMU into this process ([`FMUPlant`][crm_cosim.cosim.fmu_plant.FMUPlant] is
 their common part) and speak to it through a binding of its FMI version

@@ -8,12 +8,11 @@ mode, ``terminateSimulation`` is honoured) and hands the integration itself to a
 [`Integrator`][crm_cosim.cosim.integrators.Integrator]:
 
 * [`CVode`][crm_cosim.cosim.integrators.CVode] (``integrator = "cvode"``): SUNDIALS CVODE (BDF, as
-shipped with FMPy),
-  relative tolerance ``tolerance``, state events located by CVODE's root finding;
+  shipped with FMPy), relative tolerance ``tolerance``, state events located by CVODE's root
+  finding;
 * [`RK4`][crm_cosim.cosim.integrators.RK4] (``integrator = "rk4"``): classical fixed-step RK4 with
-step ``step``
-  (default: the interval); event indicators are checked after each RK4 step and an event
-  is handled at the end of the step in which an indicator changed sign (no root location).
+  step ``step`` (default: the interval); event indicators are checked after each RK4 step and an
+  event is handled at the end of the step in which an indicator changed sign (no root location).
 
 An integrator of your own subclasses [`Integrator`][crm_cosim.cosim.integrators.Integrator] and
 implements [`advance`][crm_cosim.cosim.integrators.Integrator.advance] on the `ContinuousStates` it

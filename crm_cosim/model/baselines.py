@@ -1,16 +1,15 @@
 """Baselines on the CRM's interface (``fit(X, U, t, X_dot=None)``, ``predict(x0, U, t)``).
 
-* `SINDYc` — sparse identification of nonlinear dynamics with control (Brunton et al.
-  2016, Kaiser et al. 2018): polynomial library of ``[x, u]`` (raw features by default, or
-  min–max normalised), STLSQ (any [`Optimizer`][crm_cosim.model.regression.Optimizer]).
-  Continuous time, RK4 prediction.
-* `DMDc` — dynamic mode decomposition with control (Proctor et al. 2016): the
-  discrete map ``x_{k+1} = A x_k + B u_k`` by least squares on raw features through the
-  SVD of ``[X; U]``, optionally truncated (``TruncatedLeastSquares(rank=...)``, or any
-  other optimizer), and an optional constant term.
-* `CROM` — the Markov cluster-based reduced-order model (Kaiser et al. 2014):
-  ``p^{t+1} = P p^t`` with the per-sample transition matrix (self-transitions included) and
-  the expectation ``x = Σ_k p_k c_k``.  It has no input: ``U`` is accepted and ignored.
+* `SINDYc` — sparse identification of nonlinear dynamics with control (Brunton et al. 2016, Kaiser
+  et al. 2018): polynomial library of ``[x, u]`` (raw features by default, or min–max normalised),
+  STLSQ (any [`Optimizer`][crm_cosim.model.regression.Optimizer]). Continuous time, RK4 prediction.
+* `DMDc` — dynamic mode decomposition with control (Proctor et al. 2016): the discrete map ``x_{k+1}
+  = A x_k + B u_k`` by least squares on raw features through the SVD of ``[X; U]``, optionally
+  truncated (``TruncatedLeastSquares(rank=...)``, or any other optimizer), and an optional constant
+  term.
+* `CROM` — the Markov cluster-based reduced-order model (Kaiser et al. 2014): ``p^{t+1} = P p^t``
+  with the per-sample transition matrix (self-transitions included) and the expectation ``x = Σ_k
+  p_k c_k``.  It has no input: ``U`` is accepted and ignored.
 
 SINDYc and DMDc also provide `dynamics` and `encode`, so the MPC can use them.
 Every baseline keeps, as the CRM does, the training data's per-feature ``feature_min_`` and

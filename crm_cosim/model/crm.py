@@ -5,8 +5,8 @@ Pipeline of `ClusterRegressionModel.fit`:
 1. min–max normalisation of the features and of the inputs (over the training data);
 2. k-means (k-means++ seeding, ``n_init`` restarts, seeded) on the normalised features;
    clusters renumbered by first visit in the training sequence (see ``cluster numbering``);
-3. cluster coefficients ``W`` (T, n·K) by the ``decomposition`` strategy
-   (`PseudoInverse`, ``"pinv"``, by default);
+3. cluster coefficients ``W`` (T, n·K) by the ``decomposition`` strategy (`PseudoInverse`,
+   ``"pinv"``, by default);
 4. the polynomial library Θ of ``[W, v]`` (v the normalised input) with a constant, up to
    ``poly_order``, pruned to its linearly independent columns by QR with column pivoting
    (for ``pinv`` of a small factor of Θ by default, ``qr_method``; Θ is then never formed);

@@ -5,17 +5,17 @@ n·K), feature-major: column ``i*K + k`` holds ``w_{i,k}`` (feature ``i``, clust
 reconstruction is always linear, ``x_i = Σ_k w_{i,k} c_{i,k}``.  They work on normalised features
 and centroids.
 
-* `PseudoInverse` (``"pinv"``) — the authors' choice: per feature,
-  ``w_{i,:} = x_i · pinv(c_{i,:})``, the minimum-norm solution of
-  ``x_i = Σ_k w_{i,k} c_{i,k}``.  Linear in ``x`` and exact.
-* `InverseDistance` (``"idw"``) — weights ``w_k ∝ ‖x − c_k‖^{−power}`` (normalised
-  to sum 1), shared by all features; smooth, a convex combination, but lossy.
-* `NearestCentroids` (``"knn"``) — inverse-distance weights over the
-  ``n_neighbors`` nearest centroids only (zero for the others); local, lossy and
-  discontinuous where the neighbour set changes.
-* `SparseCoding` (``"lasso"``) — sparse regression of the whole vector onto the
-  centroids, ``argmin_w (1/2n)‖x − Cᵀw‖² + α‖w‖₁`` (weights shared by all features); lossy
-  by the shrinkage, piecewise smooth.
+* `PseudoInverse` (``"pinv"``) — the authors' choice: per feature, ``w_{i,:} = x_i ·
+  pinv(c_{i,:})``, the minimum-norm solution of ``x_i = Σ_k w_{i,k} c_{i,k}``.  Linear in ``x`` and
+  exact.
+* `InverseDistance` (``"idw"``) — weights ``w_k ∝ ‖x − c_k‖^{−power}`` (normalised to sum 1), shared
+  by all features; smooth, a convex combination, but lossy.
+* `NearestCentroids` (``"knn"``) — inverse-distance weights over the ``n_neighbors`` nearest
+  centroids only (zero for the others); local, lossy and discontinuous where the neighbour set
+  changes.
+* `SparseCoding` (``"lasso"``) — sparse regression of the whole vector onto the centroids,
+  ``argmin_w (1/2n)‖x − Cᵀw‖² + α‖w‖₁`` (weights shared by all features); lossy by the shrinkage,
+  piecewise smooth.
 
 The last three are `SharedWeights`: K weights per sample, the same for every
 feature.  A new decomposition subclasses

@@ -1,13 +1,13 @@
 """The regression ``Y = Θ Ξ``: optimizers as objects, each with its own parameters.
 
 * `LeastSquares` (``"lstsq"``) — plain least squares (``numpy.linalg.lstsq``).
-* `STLSQ` (``"stlsq"``) — sequentially thresholded least squares (Brunton et al.
-  2016): zero the coefficients with ``|ξ| < threshold`` and refit on the rest until nothing
-  changes; ``threshold = 0`` is plain least squares.
-* `Lasso` (``"lasso"``) — scikit-learn's coordinate-descent Lasso with ``alpha``
-  (which scales the squared error by 1/T).
-* `TruncatedLeastSquares` (``"svd"``) — least squares through the SVD of Θ kept to
-  ``rank`` singular values (DMDc's regression).
+* `STLSQ` (``"stlsq"``) — sequentially thresholded least squares (Brunton et al. 2016): zero the
+  coefficients with ``|ξ| < threshold`` and refit on the rest until nothing changes; ``threshold =
+  0`` is plain least squares.
+* `Lasso` (``"lasso"``) — scikit-learn's coordinate-descent Lasso with ``alpha`` (which scales the
+  squared error by 1/T).
+* `TruncatedLeastSquares` (``"svd"``) — least squares through the SVD of Θ kept to ``rank`` singular
+  values (DMDc's regression).
 
 A new optimizer subclasses [`Optimizer`][crm_cosim.model.regression.Optimizer] and implements
 [`Optimizer.solve`][crm_cosim.model.regression.Optimizer.solve].

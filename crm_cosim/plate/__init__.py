@@ -7,13 +7,11 @@ The flow solver (all of it runs inside the stand-alone FMU too):
 
 * `config` — [`PlateConfig`][crm_cosim.plate.config.PlateConfig], its checks, the checkpoint key;
 * `flow` — [`PlateFlow`][crm_cosim.plate.flow.PlateFlow], the lattice Boltzmann flow and its
-outputs;
-  `kernels` (the generated stream-collide kernels), `geometry` (where the
-  plate, its links and markers and the jet sit), `lattice` (D2Q9),
-  `images` (vorticity PNGs);
+  outputs; `kernels` (the generated stream-collide kernels), `geometry` (where the plate, its links
+  and markers and the jet sit), `lattice` (D2Q9), `images` (vorticity PNGs);
 * `structure` — the elastic filament (the flexible plate);
-* `immersed`, `forcing`, `native` — the immersed-boundary coupling of
-  filament, jets and flow (the compiled path's C code: ``coupling.c``);
+* `immersed`, `forcing`, `native` — the immersed-boundary coupling of filament, jets and flow (the
+  compiled path's C code: ``coupling.c``);
 * `checkpoints` — [`developed_flow`][crm_cosim.plate.checkpoints.developed_flow], cached spin-ups.
 
 The FMU: `plate_fmu` (the pythonfmu slave) and `build` (builds it, ships this

@@ -5,10 +5,10 @@ so a host that cannot import ``crm_cosim`` still runs it (it needs Python with n
 lbmpy and Pillow).  Its ``resources/`` folder holds:
 
 * ``plate_fmu.py`` — the entry module pythonfmu loads: one import of the slave class;
-* ``crm_cosim_plate_fmu/`` (`FMU_PACKAGE`) — a stand-in for ``crm_cosim``: an
-  ``__init__.py``, copies of the two core modules the package imports relatively
-  (``toolchain.py``, ``errors.py``: standard library only) and the package itself as
-  ``plate/`` (its modules, ``coupling.c``, README and data).
+* ``crm_cosim_plate_fmu/`` (`FMU_PACKAGE`) — a stand-in for ``crm_cosim``: an ``__init__.py``,
+  copies of the two core modules the package imports relatively (``toolchain.py``, ``errors.py``:
+  standard library only) and the package itself as ``plate/`` (its modules, ``coupling.c``, README
+  and data).
 
 So the package imports itself and its two parent modules one way, ``from .flow import``
 and ``from .. import toolchain``, in the tree and in the FMU alike; the stand-in's name

@@ -156,12 +156,20 @@ def resolve_fmu_path(scenario: Scenario, plant: PlantSpec) -> Path:
     return _relative_to_scenario(scenario, plant.source)
 
 
+def resolve_replay_path(scenario: Scenario, plant: PlantSpec) -> Path:
+    """The log a replay plant replays: a shipped log by its name (``"plate_force_log"``),
+    else the given path, relative to the scenario file."""
+    from crm_cosim.builtin.shipped import shipped_log
+
+    return shipped_log(str(plant.replay)) or _relative_to_scenario(scenario, str(plant.replay))
+
+
 def plant_file(scenario: Scenario, plant: PlantSpec) -> Path:
     """The file a plant runs from: its FMU (see `resolve_fmu_path`) or the log it
-    replays, relative to the scenario file."""
+    replays (see `resolve_replay_path`)."""
     if plant.fmu is not None:
         return resolve_fmu_path(scenario, plant)
-    return _relative_to_scenario(scenario, str(plant.replay))
+    return resolve_replay_path(scenario, plant)
 
 
 def _relative_to_scenario(scenario: Scenario, file: str) -> Path:
@@ -205,7 +213,7 @@ def _replay_columns(scenario: Scenario, index: int, plant: PlantSpec) -> PlantFi
     """Variables of a replay plant from its CSV header (the data are read by the plant)."""
     import csv
 
-    path = _relative_to_scenario(scenario, str(plant.replay))
+    path = resolve_replay_path(scenario, plant)
     key = f"plants[{index}].replay"
     try:
         with path.open(newline="") as handle:

@@ -191,7 +191,8 @@ class PlantSpec(FMUSettings):
         " relative to the scenario file."))
     replay: str | None = Field(None, description=(
         "Instead of fmu: a recorded log (CSV: a header, a time column, then value columns; "
-        "e.g. a DNS force log or replay --export-csv output) replayed open loop; outputs "
+        "e.g. a DNS force log or replay --export-csv output) replayed open loop, as a path "
+        'relative to the scenario file, or "plate_force_log" (the shipped plate log); outputs '
         "default to every value column, inputs are accepted and ignored. FMU keys (kind, "
         "parameters, ...) are errors here."))
     time_column: str | None = Field(None, description=(

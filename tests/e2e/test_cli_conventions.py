@@ -30,7 +30,7 @@ def test_a_missing_input_file_exits_2_in_every_command(command: str, tmp_path: P
     one_error_line(cli(*args), 2, "nope")
 
 
-@pytest.mark.parametrize("command", ["run", "validate", "migrate", "sweep", "replay",
+@pytest.mark.parametrize("command", ["run", "validate", "migrate", "scenarios", "sweep", "replay",
                                      "layout", "schema", "fmu info", "fmu build"])
 def test_an_unknown_option_exits_2_and_help_has_examples(command: str) -> None:
     words = command.split()

@@ -230,7 +230,7 @@ def test_replayed_csv_plant_rejects_parameters(tmp_path):
 
     text = (SCENARIOS / "plate_replay_fit.toml").read_text()
     log = (SCENARIOS.parent / "crm_cosim" / "plate" / "data" / "plate_force_log.csv").as_posix()
-    text = text.replace('replay = "../crm_cosim/plate/data/plate_force_log.csv"',
+    text = text.replace('replay = "plate_force_log"',
                         f'replay = "{log}"\nparameters = {{ Re = 100.0 }}')
     bad = tmp_path / "bad.toml"
     bad.write_text(text)
