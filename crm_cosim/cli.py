@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from typing import Any, NoReturn
 
 from crm_cosim import __version__
-from crm_cosim.errors import CrmCosimError
+from crm_cosim.errors import CrmCosimError, ScenarioWarning
 from crm_cosim.interrupts import ignore_further_interrupts
 
 _INVALID_CHOICE = re.compile(r"invalid choice: '([^']*)' \(choose from (.*)\)")
@@ -267,10 +267,28 @@ def _silence_stdout() -> None:
         pass
 
 
+def _show_scenario_warnings() -> None:
+    """Print a [`ScenarioWarning`][crm_cosim.errors.ScenarioWarning] as one
+    ``crm-cosim: warning:`` line, once per message; other warnings as Python shows them."""
+    import warnings
+
+    shown = warnings.showwarning
+
+    def show(message: Warning | str, category: type[Warning], *args: Any, **kwargs: Any
+             ) -> None:
+        if issubclass(category, ScenarioWarning):
+            print(f"crm-cosim: warning: {message}", file=sys.stderr)
+        else:
+            shown(message, category, *args, **kwargs)
+
+    warnings.showwarning = show
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``crm-cosim`` console script."""
     parser = _build_parser()
     args = parser.parse_args(argv)
+    _show_scenario_warnings()
     # the Foxglove SDK's own chatter (a client dropped, a subscription refused) is not
     # ours to print: the command reports what concerns the user in its own lines
     import logging

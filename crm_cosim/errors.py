@@ -76,6 +76,11 @@ class LogReadError(LogError):
     exit_code = 2
 
 
+class ScenarioWarning(UserWarning):
+    """A scenario that is valid but probably not what was meant (a controller no phase
+    uses); the CLI prints it as one ``crm-cosim: warning:`` line on stderr."""
+
+
 class RunInterrupted(CrmCosimError):  # noqa: N818 (public name of the contract)
     """The run was stopped by the user (Ctrl-C); exit code 130."""
 

@@ -141,6 +141,17 @@ def check_consistency(scenario: Scenario) -> None:
                         + ", ".join(f"{p:g}" for p in sorted(periods)))
 
 
+def unused_tables(scenario: Scenario) -> list[str]:
+    """One message per table that is valid but takes no part in the run: a controller no
+    phase names in its ``controller`` key (a scenario may fit a model without controlling,
+    so an unused model is not one)."""
+    keys = {"controller": "controller", **{n: f"controllers.{n}" for n in scenario.controllers}}
+    used = {name for phase in scenario.phases for name in phase.controllers}
+    return [f"{scenario.source or 'scenario'}: {keys[name]}: no phase uses controller "
+            f"{name!r}, so it never runs (name it in a phase: controller = \"{name}\")"
+            for name in scenario.all_controllers if name not in used]
+
+
 def _short(name: str) -> str:
     return name.split(".", 1)[1] if "." in name else name
 

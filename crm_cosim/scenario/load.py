@@ -8,6 +8,7 @@ import difflib
 import re
 import tomllib
 import typing
+import warnings
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
@@ -17,9 +18,9 @@ from pydantic import (
     ValidationError,
 )
 
-from crm_cosim.errors import ScenarioError
+from crm_cosim.errors import ScenarioError, ScenarioWarning
 from crm_cosim.scenario import renamed
-from crm_cosim.scenario.checks import check_consistency, check_plant_variables
+from crm_cosim.scenario.checks import check_consistency, check_plant_variables, unused_tables
 from crm_cosim.scenario.schema import Scenario
 
 # --- loading ------------------------------------------------------------------------------
@@ -314,6 +315,8 @@ def load_scenario(path: str | Path, overrides: Sequence[str] = (),
     except ValidationError as error:
         raise ScenarioError(_format_validation_error(file, error)) from None
     check_consistency(scenario)
+    for message in unused_tables(scenario):
+        warnings.warn(message, ScenarioWarning, stacklevel=2)
     if check_fmus:
         check_plant_variables(scenario)
     return scenario
