@@ -229,6 +229,11 @@ def sweep_command(args: Any) -> int:
     return 0
 
 
+def _model_name(name: str) -> str:
+    """``the model`` for the default ``[model]``, ``model NAME`` for a named one."""
+    return "the model" if name == "model" else f"model {name}"
+
+
 def replay_command(args: Any) -> int:
     """``crm-cosim replay``: print the summary and analysis; refit, plots, CSV and image
     export.  A sweep's folder or table: its runs, one line each."""
@@ -245,12 +250,12 @@ def replay_command(args: Any) -> int:
                            ("--export-images", export_images_to)):
         if folder:  # before the work, so a bad folder costs nothing
             output_directory(folder, option)
-    replay = load_replay(args.log)
+    replay = load_replay(args.log, refit_unlogged=args.refit)
     if replay.log.truncated:
         print(f"crm-cosim: warning: {replay.log.truncation}", file=sys.stderr)
     print(format_summary(replay_summary(replay)))
     for name, how in replay.rebuilt_by.items():
-        print(f"model {name}: {how}")
+        print(f"{_model_name(name)}: {how}")
     text = format_analysis(replay)
     if text:
         print(text)
@@ -261,10 +266,10 @@ def replay_command(args: Any) -> int:
             refitted = refit(replay, name)
             identical, largest, compared = compare_with_log(records.get(name, {}), refitted)
             if identical:
-                print(f"refit of model {name}: reproduces the logged model exactly "
+                print(f"refit of {_model_name(name)}: reproduces the logged model exactly "
                       f"({compared} fitted arrays bit for bit)")
             else:
-                print(f"refit of model {name}: DIFFERS from the logged model (largest "
+                print(f"refit of {_model_name(name)}: DIFFERS from the logged model (largest "
                       f"difference {largest:.3g} over {compared} arrays)")
                 status = 1
     if args.plots:

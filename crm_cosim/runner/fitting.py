@@ -118,7 +118,8 @@ def evaluate_model(spec: ModelSpec, model: Any, data: RunData, columns: ModelCol
                    horizon: float | None = None) -> dict[str, Any]:
     """Prediction error and valid prediction time on each test phase that has run, and
     with a ``horizon`` (the longest of the controllers' using the model) each feature's
-    error that far ahead (`prediction_metrics`)."""
+    error that far ahead (`prediction_metrics`); ``phase_length`` is the phase's
+    duration (the prediction spans one step less: from the first sample to the last)."""
     result = {}
     for phase, start, end in data.phases:
         if phase not in spec.test or end is None:
@@ -129,9 +130,11 @@ def evaluate_model(spec: ModelSpec, model: Any, data: RunData, columns: ModelCol
         try:
             result[phase] = prediction_metrics(model, t, X, U, spec.valid_time_tolerance,
                                                horizon)
+            result[phase]["phase_length"] = float(end - start)
             if "horizon_nrmse" in result[phase]:
                 result[phase]["features"] = list(spec.features)
         except (ModelError, ValueError, FloatingPointError) as error:
             result[phase] = {"nrmse": math.nan, "mse": math.nan, "valid_time": 0.0,
-                             "duration": float(t[-1] - t[0]), "error": str(error)}
+                             "duration": float(t[-1] - t[0]), "error": str(error),
+                             "phase_length": float(end - start)}
     return result

@@ -59,8 +59,13 @@ def log_data(log: RunLog, scenario: Scenario) -> RunData:
     return RunData(arrays, names, phases, mpc, images)
 
 
-def load_replay(path: str | Path) -> Replay:
-    """Read a log and rebuild the run's scenario, arrays, phases and models."""
+def load_replay(path: str | Path, *, refit_unlogged: bool = True) -> Replay:
+    """Read a log and rebuild the run's scenario, arrays, phases and models.
+
+    A model whose logged record cannot be rebuilt is fitted again from the logged samples
+    when ``refit_unlogged`` (``rebuilt_by`` says so), else left out (``rebuilt_by``: "no
+    usable record in the log").
+    """
     log = read_log(path)
     scenario_data = log.config.get("scenario")
     if not scenario_data and log.truncated:
@@ -79,12 +84,17 @@ def load_replay(path: str | Path) -> Replay:
         model = None
         try:
             model = logged_model(message)
-            replay.rebuilt_by[name] = "logged model"
+            replay.rebuilt_by[name] = "rebuilt from its logged record"
         except (CrmCosimError, ImportError, KeyError, TypeError, ValueError, OSError):
             model = None
         if model is None and name in scenario.all_models:
-            model = refit(replay, name)
-            replay.rebuilt_by[name] = "refit from the logged samples"
+            if refit_unlogged:
+                model = refit(replay, name)
+                replay.rebuilt_by[name] = ("refit from the logged samples (no usable model "
+                                           "record in the log)")
+            else:
+                replay.rebuilt_by[name] = ("no usable model record in the log (--refit fits "
+                                           "it again from the logged samples)")
         if model is not None:
             replay.models[name] = model
     for name, model in replay.models.items():
@@ -175,7 +185,8 @@ def format_analysis(replay: Replay) -> str:
     lines = []
     for name, analysis in replay.analysis.items():
         P = np.asarray(analysis.get("transition_matrix"), dtype=float)
-        lines.append(f"cluster analysis of model {name} (recomputed from the log):")
+        which = "the model" if name == "model" else f"model {name}"
+        lines.append(f"cluster analysis of {which} (recomputed from the log):")
         if P.ndim == 2 and P.size:
             successors = [f"{j}→{int(np.argmax(P[:, j]))}" for j in range(P.shape[1])
                           if P[:, j].sum() > 0]

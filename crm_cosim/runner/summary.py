@@ -17,6 +17,7 @@ from crm_cosim.runner.records import RunSummary
 from crm_cosim.runner.signals import (
     baseline_signals,
     compare_with_baseline,
+    percent_change_is_meaningful,
     signal_statistics,
     window_samples,
 )
@@ -294,20 +295,87 @@ def _signal_rows(label: str, control: dict[str, Any], unit: str
         for name, now in signals.get(group, {}).items():
             before = baseline.get(group, {}).get(name)
             spread = f"{_fmt(now['mean'])} ± {_fmt(now['std'], digits=3)}"
-            frequency = _fmt(now["frequency"], per)
             if before is not None:
-                spread += (f"   {source} {_fmt(before['mean'])} ± "
+                spread += (f"; {source} {_fmt(before['mean'])} ± "
                            f"{_fmt(before['std'], digits=3)}")
                 if name in change:
                     delta = change[name]
-                    percent = "" if math.isnan(delta["mean_percent"]) \
-                        else f" ({delta['mean_percent']:+.2f} %)"
-                    spread += (f": Δmean {delta['mean']:+.4g}{percent}, std "
-                               f"×{_fmt(delta['std_ratio'], digits=3)}")
-                frequency += f"   {source} {_fmt(before['frequency'], per)}"
+                    delta = {key: math.nan if value is None else value
+                             for key, value in delta.items()}
+                    percent = f" ({delta['mean_percent']:+.2f} %)" \
+                        if percent_change_is_meaningful(before) \
+                        and math.isfinite(delta["mean_percent"]) else ""
+                    spread += f": Δmean {delta['mean']:+.4g}{percent}"
+                    if math.isfinite(delta["std_ratio"]):
+                        spread += f", std ×{_fmt(delta['std_ratio'], digits=3)}"
             rows.append((label, f"{name}: mean ± std", spread))
-            rows.append((label, f"{name}: dominant frequency", frequency))
+            frequency = _frequency_text(now, before, source, per)
+            if frequency:
+                rows.append((label, f"{name}: dominant frequency", frequency))
     return rows
+
+
+def _oscillates(figures: dict[str, Any] | None) -> bool:
+    frequency = (figures or {}).get("frequency")
+    return frequency is not None and math.isfinite(frequency) and frequency > 0
+
+
+def _frequency_text(now: dict[str, Any], before: dict[str, Any] | None, source: str,
+                    per: str) -> str:
+    """A signal's dominant frequency (and its baseline's), or ``""`` when neither
+    oscillates (a constant signal, or one without two periods in the window)."""
+    if not _oscillates(now) and not _oscillates(before):
+        return ""
+    text = _fmt(now["frequency"], per) if _oscillates(now) else "no oscillation"
+    if before is not None:
+        text += f"; {source} " + (_fmt(before["frequency"], per) if _oscillates(before)
+                                  else "no oscillation")
+    return text
+
+
+def _model_label(name: str, model: dict[str, Any]) -> str:
+    """``model (crm)`` for the default ``[model]``, ``model sindy (sindy)`` for a named one."""
+    kind = f" ({model.get('type')})" if model.get("type") else ""
+    return f"model{kind}" if name == "model" else f"model {name}{kind}"
+
+
+def _control_label(name: str) -> str:
+    """``control`` for the default ``[controller]``, ``control crm_mpc`` for a named one."""
+    return "control" if name == "controller" else f"control {name}"
+
+
+def _valid_time_text(figures: dict[str, Any], unit: str) -> str:
+    """``5.252 s of the 10 s phase``, or ``the whole 10 s phase`` when the prediction never
+    left the tolerance (it spans from the phase's first sample to its last)."""
+    length = figures.get("phase_length", figures.get("duration"))
+    valid, spanned = figures.get("valid_time"), figures.get("duration")
+    phase = f"the {_fmt(length, unit)} phase"
+    if valid is not None and spanned is not None and valid >= spanned - 1e-12 and spanned > 0:
+        return f"the whole {_fmt(length, unit)} phase"
+    return f"{_fmt(valid, unit)} of {phase}"
+
+
+#: the summary's rows fit this many columns; a longer value wraps under itself
+WIDTH = 100
+
+
+def _table(rows: Sequence[tuple[str, str, str]], width: int = WIDTH) -> list[str]:
+    """The rows as lines of at most ``width`` columns: section and key left-aligned in
+    columns, the value wrapped at spaces (never the label) and continued under itself."""
+    import textwrap
+
+    widths = [max(len(row[i]) for row in rows) for i in range(2)]
+    indent = 2 + widths[0] + 2 + widths[1] + 2
+    room = max(width - indent, 24)
+    lines, previous = [], None
+    for section, key, value in rows:
+        shown = section if section != previous else ""
+        previous = section
+        parts = textwrap.wrap(value, room, break_long_words=False,
+                              break_on_hyphens=False) or [""]
+        lines.append(f"  {shown:<{widths[0]}}  {key:<{widths[1]}}  {parts[0]}".rstrip())
+        lines.extend(" " * indent + part for part in parts[1:])
+    return lines
 
 
 def format_summary(summary: RunSummary, include_wall_time: bool = True) -> str:
@@ -317,7 +385,7 @@ def format_summary(summary: RunSummary, include_wall_time: bool = True) -> str:
              f"{_fmt(summary.simulated_time, unit)} simulated"]
     rows: list[tuple[str, str, str]] = []
     for name, model in summary.models.items():
-        label = f"model {name} ({model.get('type')})"
+        label = _model_label(name, model)
         if model.get("K") is not None:
             rows.append((label, "clusters K", _fmt(model.get("K"))))
         rows.append((label, "library terms (all → kept)",
@@ -326,8 +394,7 @@ def format_summary(summary: RunSummary, include_wall_time: bool = True) -> str:
         for phase, figures in model.get("test", {}).items():
             rows.append((label, f"{phase}: prediction NRMSE", _fmt(figures.get("nrmse"))))
             rows.append((label, f"{phase}: valid prediction time",
-                         f"{_fmt(figures.get('valid_time'), unit)} of "
-                         f"{_fmt(figures.get('duration'), unit)}"))
+                         _valid_time_text(figures, unit)))
             if figures.get("horizon_nrmse") is not None:
                 names = figures.get("features") or [
                     f"x{i}" for i in range(len(figures["horizon_nrmse"]))]
@@ -336,7 +403,7 @@ def format_summary(summary: RunSummary, include_wall_time: bool = True) -> str:
                                  f"{feature} {_fmt(value, digits=3)}" for feature, value
                                  in zip(names, figures["horizon_nrmse"], strict=False))))
     for name, control in summary.controllers.items():
-        label = f"control {name}"
+        label = _control_label(name)
         if control.get("cut_at") is not None:
             rows.append((label, "log cut in this phase", "summarised up to t = "
                          f"{_fmt(control['cut_at'], unit)}"))
@@ -385,11 +452,17 @@ def format_summary(summary: RunSummary, include_wall_time: bool = True) -> str:
                      f"{_fmt(solver.get('median_ms'), ' ms', 3)} / "
                      f"{_fmt(solver.get('p99_ms'), ' ms', 3)}"))
     if not summary.controllers:  # an open-loop run: what each phase's signals did
+        free_run = not summary.models  # nothing else to say: the outputs in full
         for phase, plants in summary.phases.items():
             for plant, groups in plants.items():
+                label = f"phase {phase} ({plant})"
                 for name, figures in groups.get("outputs", {}).items():
-                    rows.append((f"phase {phase} ({plant})", f"{name}: mean ± std",
+                    rows.append((label, f"{name}: mean ± std",
                                  f"{_fmt(figures['mean'])} ± {_fmt(figures['std'], digits=3)}"))
+                    if free_run and "min" in figures:
+                        rows.append((label, f"{name}: min / max / final",
+                                     f"{_fmt(figures['min'])} / {_fmt(figures['max'])} / "
+                                     f"{_fmt(figures['final'])}"))
     if summary.ended_by:
         ended_by = summary.ended_by
         rows.append(("run", "ended by", f"plant {ended_by.get('plant')!r} at t = "
@@ -401,10 +474,4 @@ def format_summary(summary: RunSummary, include_wall_time: bool = True) -> str:
         rows.append(("run", "wall time", _fmt(summary.wall_time, " s", 3)))
     if not rows:
         return lines[0]
-    width = [max(len(r[i]) for r in rows) for i in range(2)]
-    previous = None
-    for section, key, value in rows:
-        shown = section if section != previous else ""
-        previous = section
-        lines.append(f"  {shown:<{width[0]}}  {key:<{width[1]}}  {value}")
-    return "\n".join(lines)
+    return "\n".join(lines + _table(rows))

@@ -124,7 +124,7 @@ def test_a_log_killed_in_control_keeps_its_control_summary(tmp_path: Path,
     result = cli("replay", log, "--plots", figures)
     assert result.returncode == 0 and "Traceback" not in result.stderr, result.stderr
     cut = next(line for line in result.stdout.splitlines() if "log cut in this phase" in line)
-    assert cut.startswith("  control controller")
+    assert cut.split()[:2] == ["control", "log"]  # the default controller: "control"
     t_cut = float(cut.split("summarised up to t = ")[1].split()[0])
     assert t_cut == pytest.approx(recovered.plants["lorenz"].t[-1], abs=0.01)
     for row in ("time to target", "Kaiser's J", "solves (failures/fallbacks)"):

@@ -86,7 +86,7 @@ def test_validate_and_run_an_autonomous_model(oscillator: Path) -> None:
     no_traceback(result.stdout, result.stderr)
     assert result.returncode == 0, result.stderr
     # x0'' = mu(1-x0^2)x0' - x0 is cubic: order 3 spans it, so 5 s are predicted closely
-    assert "test: valid prediction time  4.99 s of 4.99 s" in result.stdout, result.stdout
+    assert "test: valid prediction time  the whole 5 s phase" in result.stdout, result.stdout
     nrmse = float(next(line for line in result.stdout.splitlines()
                        if "prediction NRMSE" in line).split()[-1])
     assert nrmse < 1e-3
@@ -108,7 +108,7 @@ def test_baselines_fit_without_inputs(oscillator: Path, model_type: str) -> None
     result = cli("run", oscillator / "van_der_pol.toml", "--no-record", "--quiet",
                  *sets(f"model.type={model_type}"))
     assert result.returncode == 0, result.stderr
-    assert f"model model ({model_type})" in result.stdout
+    assert f"  model ({model_type})" in result.stdout
 
 
 @pytest.mark.parametrize(

@@ -103,8 +103,8 @@ def test_replay_prints_the_same_summary_and_refit_reproduces_the_model(
                  "--plots", str(tmp_path / "plots"))
     assert result.returncode == 0, result.stderr
     assert summary_lines(result.stdout) == summary_lines(short_run.result.stdout)
-    assert "refit of model model: reproduces the logged model exactly" in result.stdout
-    assert "cluster analysis of model model (recomputed from the log)" in result.stdout
+    assert "refit of the model: reproduces the logged model exactly" in result.stdout
+    assert "cluster analysis of the model (recomputed from the log)" in result.stdout
     figures = sorted(p.name for p in (tmp_path / "plots").glob("*.png"))
     assert figures == sorted(["controller_control.png"] + [
         f"model_{name}.png" for name in ("clusters", "k_selection", "train_prediction",
@@ -225,7 +225,7 @@ def test_compare_models_runs_three_controllers_and_replays(tmp_path: Path) -> No
     assert replay.returncode == 0, replay.stderr
     assert summary_lines(replay.stdout) == summary_lines(result.stdout)
     for name in ("crm", "sindyc", "dmdc"):  # every model type is rebuilt from its record
-        assert f"model {name}: logged model" in replay.stdout
+        assert f"model {name}: rebuilt from its logged record" in replay.stdout
     for name in ("crm", "sindyc", "dmdc"):
         assert f"refit of model {name}: reproduces the logged model exactly" in replay.stdout
 

@@ -103,4 +103,4 @@ def test_automatic_k_is_the_elbow_of_the_logged_curve_and_refits_exactly(tmp_pat
     assert record["n_clusters"] == pick_n_clusters(selection, rule="elbow")
     assert re.search(rf"clusters K +{record['n_clusters']}\n", result.stdout)
     replay = cli("replay", str(log), "--refit")
-    assert "refit of model model: reproduces the logged model exactly" in replay.stdout
+    assert "refit of the model: reproduces the logged model exactly" in replay.stdout

@@ -25,7 +25,7 @@ def test_refit_comparison_detects_a_changed_coefficient(short_run: ShortRun) -> 
 
 def test_replayed_summary_uses_the_logged_model(short_run: ShortRun) -> None:
     replay = load_replay(short_run.log)
-    assert replay.rebuilt_by == {"model": "logged model"}
+    assert replay.rebuilt_by == {"model": "rebuilt from its logged record"}
     model = replay.models["model"]
     np.testing.assert_array_equal(model.centroids_, replay.log.models["model"]["centroids"])
     summary = replay_summary(replay)

@@ -39,11 +39,13 @@ def by_hand(log, phase: str) -> dict[str, dict[str, float]]:
     result = {}
     for name, x in columns.items():
         if np.ptp(x) == 0:
-            peak = 0.0
+            peak = math.nan  # constant: no oscillation
         else:
             f, power = periodogram(x, fs=1 / 0.001, window=np.hanning(len(x)), nfft=16 * len(x),
                                    detrend="constant", scaling="spectrum")
             peak = float(f[1:][np.argmax(power[1:])])
+            if peak * len(x) * 0.001 < 2:  # fewer than two periods in the window: a trend
+                peak = math.nan
         result[name] = {"mean": float(np.mean(x)), "std": float(np.std(x)), "frequency": peak,
                         "samples": len(x)}
     return result
@@ -61,7 +63,8 @@ def test_signals_match_the_log_arrays(run):
         for name, figures in signals[group].items():
             assert figures["mean"] == pytest.approx(control[name]["mean"], rel=1e-12, abs=1e-12)
             assert figures["std"] == pytest.approx(control[name]["std"], rel=1e-10)
-            assert figures["frequency"] == pytest.approx(control[name]["frequency"], rel=1e-9)
+            assert figures["frequency"] == pytest.approx(control[name]["frequency"], rel=1e-9,
+                                                         nan_ok=True)
     assert signals["baseline"] == "phase test"
     for name, change in signals["change"].items():
         now, before = control[name], test[name]
@@ -77,7 +80,9 @@ def test_the_unforced_run_is_the_default_baseline(run):
     figures = copy.deepcopy(result.summary.controllers["controller"])
     unforced = figures["unforced"]["signals"]
     assert unforced["samples"] == 500
-    assert unforced["inputs"]["u"] == {"mean": 0.0, "std": 0.0, "frequency": 0.0}
+    held = unforced["inputs"]["u"]
+    assert (held["mean"], held["std"], held["min"], held["max"], held["final"]) == (0,) * 5
+    assert math.isnan(held["frequency"])  # a constant signal has no dominant frequency
     del figures["baseline_phase"]
     compare_with_baseline(figures)
     signals = figures["signals"]
@@ -93,9 +98,13 @@ def test_table_metrics_and_replay_show_the_same(run):
     result, path = run
     text = format_summary(result.summary, include_wall_time=False)
     x = result.summary.controllers["controller"]["signals"]["outputs"]["x"]
-    row = next(line for line in text.splitlines() if "x: mean ± std" in line)
+    lines = text.splitlines()
+    at = next(i for i, line in enumerate(lines) if "x: mean ± std" in line)
+    indent = lines[at].index("x: mean ± std")  # a wrapped value continues further right
+    row = " ".join([lines[at], *(line.strip() for line in lines[at + 1:at + 3]
+                                 if line[:indent + 1].strip() == "")])
     assert f"{x['mean']:.4g} ± {x['std']:.3g}" in row and "test " in row and "Δmean" in row
-    assert "u: dominant frequency" in text and " per s" in text
+    assert all(len(line) <= 100 for line in text.splitlines()), text
     logged = read_log(path).metrics["controllers"]["controller"]
     assert logged["signals"]["outputs"]["x"]["mean"] == x["mean"]
     assert logged["unforced"]["signals"]["outputs"]["z"]["std"] == pytest.approx(
@@ -124,7 +133,10 @@ def test_signal_statistics_by_hand():
     assert stats["outputs"]["y"]["std"] == pytest.approx(both.std())
     assert stats["outputs"]["y"]["frequency"] == pytest.approx(3.0, abs=0.02)
     assert stats["inputs"]["u"]["mean"] == pytest.approx(0.8)
-    assert stats["inputs"]["u"]["frequency"] == 0.0  # constant over the longer window
+    assert math.isnan(stats["inputs"]["u"]["frequency"])  # constant over the longer window
+    assert (stats["outputs"]["y"]["min"], stats["outputs"]["y"]["max"]) == (both.min(),
+                                                                          both.max())
+    assert stats["outputs"]["y"]["final"] == y2[-1]
     empty = signal_statistics([(np.zeros(0), np.zeros((0, 1)), np.zeros((0, 1)))],
                               (("u",), ("y",)))
     assert math.isnan(empty["outputs"]["y"]["mean"]) and empty["samples"] == 0
