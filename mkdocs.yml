@@ -13,6 +13,7 @@ theme:
 
 nav:
   - Home: index.md
+  - Installing: installing.md
   - The cluster regression model: model.md
   - Plants as FMUs: fmus.md
   - Closed-loop control: control.md
@@ -35,6 +36,10 @@ validation:
   absolute_links: warn
   unrecognized_links: warn
   anchors: warn
+
+# identifiers in tables never break mid-word; long code lines wrap instead of scrolling
+extra_css:
+  - stylesheets/extra.css
 
 markdown_extensions:
   - toc:

@@ -1,7 +1,7 @@
 """The declared dependency ranges are true: every lower bound in pyproject.toml is the
 version the suite passed on in a lowest-direct resolution (``tests/constraints-lowest.txt``),
 and ``tests/constraints.txt`` (the newest package set the suite passed on) satisfies every
-declared range.  Both files are refreshed as the README's "Tests" section says."""
+declared range.  Both files are refreshed as docs/manual/installing.md says."""
 
 from __future__ import annotations
 

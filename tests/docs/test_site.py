@@ -128,3 +128,21 @@ def test_no_page_shows_a_raw_sphinx_role(site: Path):
         text = page.read_text(encoding="utf-8")
         roles = sorted({match.group(0) for match in _SPHINX_ROLE.finditer(text)})
         assert not roles, f"{page.relative_to(site)}: {roles}"
+
+
+def test_the_home_page_lists_every_page_of_the_navigation():
+    import yaml  # mkdocs' own dependency (PyYAML)
+
+    config = yaml.safe_load((ROOT / "mkdocs.yml").read_text(encoding="utf-8").split(
+        "\nhooks:", 1)[0])  # the nav comes before the tags PyYAML's safe loader cannot read
+    pages = [next(iter(item.values())) for item in config["nav"]]
+    home = (ROOT / "docs" / "manual" / "index.md").read_text(encoding="utf-8")
+    missing = [page for page in pages if page != "index.md" and f"]({page})" not in home]
+    assert not missing, missing
+
+
+def test_the_key_table_and_code_blocks_do_not_break_identifiers(site: Path):
+    css = (site / "stylesheets" / "extra.css").read_text(encoding="utf-8")
+    assert "white-space: nowrap" in css and "pre-wrap" in css
+    assert "stylesheets/extra.css" in (site / "scenarios" / "index.html").read_text(
+        encoding="utf-8")
