@@ -46,6 +46,8 @@ markdown_extensions:
       permalink: true
   - tables
   - admonition
+  - pymdownx.highlight:  # a block's language as a class (language-text: program output)
+      pygments_lang_class: true
   - pymdownx.superfences
 
 plugins:

@@ -129,8 +129,15 @@ def key_table() -> str:
 
     lines = ["| key | type | default | description |", "|---|---|---|---|"]
     for path, kind, default, description in key_rows(scenario_json_schema()):
-        lines.append(f"| {path} | {_cell(kind)} | {default} | {_cell(description)} |")
+        lines.append(f"| {_key_cell(path)} | {_cell(kind)} | {default} | {_cell(description)} |")
     return "\n".join(lines)
+
+
+def _key_cell(path: str) -> str:
+    """A key path as code that a narrow column may break after a dot, never inside a name
+    (``plants[].<wbr>fmu``; the stylesheet forbids other breaks in that column)."""
+    name = html.escape(path.strip("`"))
+    return "<code>" + name.replace(".", ".<wbr>") + "</code>"
 
 
 def on_page_markdown(markdown: str, page: Any, **_: Any) -> str:

@@ -395,7 +395,7 @@ class ModelSpec(_Spec):
             "How cluster coefficients are computed (crm): \"pinv\" (the authors'), \"idw\" "
             '(inverse distance), "knn", "lasso" (sparse), with their default parameters; or '
             'a table with its parameters, e.g. {kind = "knn", n_neighbors = 5}. The names '
-            "and tables of ClusterRegressionModel(decomposition=...)."))
+            "and tables are those of the decomposition argument of ClusterRegressionModel."))
     optimizer: Literal["lstsq", "stlsq", "lasso"] | OptimizerTable = Field("lstsq", description=(
         '"lstsq", "stlsq" or "lasso": the regression of the coefficient dynamics (crm, sindyc;'
         " λ from threshold); or a table with its parameters, e.g. "
@@ -405,8 +405,8 @@ class ModelSpec(_Spec):
         "SINDYc, threshold > 0 selects STLSQ. With an optimizer table, give λ in the table."))
     qr_tol: PositiveFloat = Field(1e-10, description="QR pivot tolerance of the library pruning.")
     derivative: Literal["central4", "central2", "given"] = Field("central4", description=(
-        'Finite differences of the training data: "central4" (the default of the models\' '
-        "derivative=FiniteDifference(order=4): 4th-order differences of their latent "
+        'Finite differences of the training data: "central4" (the models\' default, '
+        "FiniteDifference(order=4): 4th-order differences of their latent "
         'trajectory) or "central2" (2nd-order differences of the features, given to the fit '
         "as X_dot)."))
     rank: PositiveInt | None = Field(None, description="DMDc SVD rank (default: full).")

@@ -49,7 +49,7 @@ def test_the_api_page_renders_the_main_objects(site: Path):
 def test_the_scenario_key_table_is_generated(site: Path):
     page = (site / "scenarios" / "index.html").read_text(encoding="utf-8")
     assert "<!-- scenario-keys -->" not in page  # the marker was replaced
-    assert "<code>controller.target.reach_distance</code>" in page
+    assert "<code>controller.<wbr>target.<wbr>reach_distance</code>" in page
     assert "Library degree p." in page  # a description from schema.py
 
 
@@ -143,6 +143,6 @@ def test_the_home_page_lists_every_page_of_the_navigation():
 
 def test_the_key_table_and_code_blocks_do_not_break_identifiers(site: Path):
     css = (site / "stylesheets" / "extra.css").read_text(encoding="utf-8")
-    assert "white-space: nowrap" in css and "pre-wrap" in css
+    assert "word-break: normal" in css and "pre-wrap" in css
     assert "stylesheets/extra.css" in (site / "scenarios" / "index.html").read_text(
         encoding="utf-8")
