@@ -1,7 +1,7 @@
 """MkDocs hook: the scenario key table of ``scenarios.md``, generated from the schema.
 
 The marker ``<!-- scenario-keys -->`` in ``docs/manual/scenarios.md`` is replaced at build
-time by one table row per field of :class:`crm_cosim.scenario.schema.Scenario` and of every
+time by one table row per field of `crm_cosim.scenario.schema.Scenario` and of every
 table under it (key path, type, default, description), read from
 ``scenario_json_schema()``: the same JSON Schema that ``crm-cosim schema`` writes.
 A field without a ``description=`` fails the build, so the reference cannot drift.
@@ -129,8 +129,15 @@ def key_table() -> str:
 
     lines = ["| key | type | default | description |", "|---|---|---|---|"]
     for path, kind, default, description in key_rows(scenario_json_schema()):
-        lines.append(f"| {path} | {_cell(kind)} | {default} | {_cell(description)} |")
+        lines.append(f"| {_key_cell(path)} | {_cell(kind)} | {default} | {_cell(description)} |")
     return "\n".join(lines)
+
+
+def _key_cell(path: str) -> str:
+    """A key path as code that a narrow column may break after a dot, never inside a name
+    (``plants[].<wbr>fmu``; the stylesheet forbids other breaks in that column)."""
+    name = html.escape(path.strip("`"))
+    return "<code>" + name.replace(".", ".<wbr>") + "</code>"
 
 
 def on_page_markdown(markdown: str, page: Any, **_: Any) -> str:

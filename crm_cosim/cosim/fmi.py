@@ -1,8 +1,8 @@
 """Reading FMUs and what their model description allows.
 
-Reading: :func:`read_fmu` (an ``.fmu`` file or an extracted folder → its model
-description, with one-line errors), :func:`missing_binary`, :func:`describe_fmu` (``crm-cosim
-fmu info``), :func:`start_value_setter` (a scenario value → the FMI setter of its type).
+Reading: `read_fmu` (an ``.fmu`` file or an extracted folder → its model
+description, with one-line errors), `missing_binary`, `describe_fmu` (``crm-cosim
+fmu info``), `start_value_setter` (a scenario value → the FMI setter of its type).
 
 Rules: the one rule for each question a scenario check and a plant both ask (which
 variables can be set before initialisation, which can be read as outputs, which can be
@@ -33,7 +33,7 @@ from crm_cosim.errors import FMUError
 REAL_TYPES = {"2": ("Real",), "3": ("Float64",)}
 
 #: every type a plant can exchange: the numbers (FMI 2.0 / FMI 3.0); Boolean and
-#: Enumeration values are numbers in a plant's arrays (see :mod:`.fmi_values`)
+#: Enumeration values are numbers in a plant's arrays (see `.fmi_values`)
 NUMERIC_TYPES = {
     "2": ("Real", "Integer", "Boolean", "Enumeration"),
     "3": ("Float64", "Float32", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32",
@@ -73,8 +73,8 @@ def is_number(variable: Any, fmi_version: str) -> bool:
 
 def type_problem(variable: Any, fmi_version: str) -> str | None:
     """Why ``variable`` cannot be exchanged with a plant, or ``None``: it must be a number
-    (:data:`NUMERIC_TYPES`, scalar or array) or a scalar String or Binary
-    (:data:`TEXT_TYPES`), and not clocked."""
+    (`NUMERIC_TYPES`, scalar or array) or a scalar String or Binary
+    (`TEXT_TYPES`), and not clocked."""
     if variable.type == "Clock":
         return "is a Clock; clocks and clocked variables are not exchanged"
     if getattr(variable, "clocks", None):
@@ -91,7 +91,7 @@ def type_problem(variable: Any, fmi_version: str) -> str | None:
 def io_problem(variable: Any, what: str, fmi_version: str) -> str | None:
     """Why ``variable`` cannot be a plant's ``what`` (``"input"`` or ``"output"``), or
     ``None`` when it can: an input must have causality input, an output may be an output,
-    a local or a (calculated) parameter; either must be a number (:func:`type_problem`),
+    a local or a (calculated) parameter; either must be a number (`type_problem`),
     a scalar or an array."""
     allowed = ("input",) if what == "input" else OUTPUT_CAUSALITIES
     if variable.causality not in allowed:
@@ -102,14 +102,14 @@ def io_problem(variable: Any, what: str, fmi_version: str) -> str | None:
 
 def default_io(variables: Any, what: str, fmi_version: str) -> list[Any]:
     """The variables a plant exchanges when the scenario names none: every variable of
-    causality ``what`` that :func:`type_problem` lets through (numbers, scalars and
+    causality ``what`` that `type_problem` lets through (numbers, scalars and
     arrays, and scalar Strings and Binaries)."""
     return [v for v in variables if v.causality == what
             and type_problem(v, fmi_version) is None]
 
 
 def not_exchanged(variables: Any, fmi_version: str) -> list[str]:
-    """The inputs and outputs :func:`default_io` leaves out, each as ``"name (type)"``."""
+    """The inputs and outputs `default_io` leaves out, each as ``"name (type)"``."""
     return [f"{v.name} ({v.type}{', clocked' if getattr(v, 'clocks', None) else ''})"
             for v in variables if v.causality in ("input", "output")
             and type_problem(v, fmi_version) is not None]

@@ -1,18 +1,18 @@
-"""One FMU instance through FMPy: :class:`FMIBinding`, the part common to the versions'
-bindings (:mod:`crm_cosim.cosim.fmi_versions`: ``FMI2Binding``, ``FMI3Binding``).
+"""One FMU instance through FMPy: `FMIBinding`, the part common to the versions'
+bindings (`crm_cosim.cosim.fmi_versions`: ``FMI2Binding``, ``FMI3Binding``).
 
 A binding loads an FMU's library, instantiates it (collecting its log messages for error
 lines), sets start values, initialises it, binds the raw ctypes calls of the per-step path to
 a plant's buffers, and frees it.  Every FMI call that can fail goes through
-:meth:`FMIBinding.guard`, or on the per-step path through a status check, so that a failure is
-one :class:`~crm_cosim.errors.PlantError` line naming the call, its status, the time and the
+`FMIBinding.guard`, or on the per-step path through a status check, so that a failure is
+one [`PlantError`][crm_cosim.errors.PlantError] line naming the call, its status, the time and the
 FMU's last message.  The two versions differ in their calls only; the plants
-(:mod:`crm_cosim.cosim.fmu_plant`) do not know which one they hold.
+(`crm_cosim.cosim.fmu_plant`) do not know which one they hold.
 
-Values travel in :class:`~crm_cosim.cosim.fmi_values.ValueBlock` objects, one per FMI type;
-each binding has a table of the types it exchanges (:attr:`FMIBinding.TYPES`: the type's
+Values travel in `ValueBlock` objects, one per FMI type;
+each binding has a table of the types it exchanges (`FMIBinding.TYPES`: the type's
 ctypes type and its FMI set/get functions): every numeric type of its version.  String and
-Binary values travel in a :class:`~crm_cosim.cosim.fmi_values.TextLayout`.
+Binary values travel in a `TextLayout`.
 """
 
 from __future__ import annotations
@@ -48,9 +48,9 @@ _ABANDONED: list[Any] = []
 class FMIBinding:
     """One FMU instance through FMPy (the version's calls are the subclasses').
 
-    Made before the FMU is loaded (its :class:`ValueBlock` objects exist from the start);
-    :meth:`load` loads and instantiates, :meth:`initialize` initialises, :meth:`bind`
-    pre-binds the raw calls, :meth:`release` frees everything.  ``kind`` is ``"cs"`` or
+    Made before the FMU is loaded (its `ValueBlock` objects exist from the start);
+    `load` loads and instantiates, `initialize` initialises, `bind`
+    pre-binds the raw calls, `release` frees everything.  ``kind`` is ``"cs"`` or
     ``"me"``; ``name`` the plant's (the instance name and the error lines').
     """
 
@@ -76,14 +76,14 @@ class FMIBinding:
 
     @classmethod
     def block(cls, references: Sequence[int], type_name: str | None = None) -> ValueBlock:
-        """A :class:`ValueBlock` of ``type_name`` (default: the floating-point type)."""
+        """A `ValueBlock` of ``type_name`` (default: the floating-point type)."""
         return ValueBlock(cls.TYPES[type_name or cls.REAL], references)
 
     @classmethod
     def layout(cls, variables: Sequence[tuple[Any, tuple[int, ...]]],
                split_discrete: bool = False) -> SignalLayout:
-        """The :class:`SignalLayout` of FMPy ``variables``, each with its shape (``()``
-        for a scalar); every type must be one of :attr:`TYPES`.  ``split_discrete``:
+        """The `SignalLayout` of FMPy ``variables``, each with its shape (``()``
+        for a scalar); every type must be one of `TYPES`.  ``split_discrete``:
         discrete-time variables get blocks of their own (Model Exchange inputs, which FMI
         lets a plant set in event mode only)."""
         return SignalLayout([LayoutEntry(v.name, v.valueReference, cls.TYPES[v.type],
@@ -105,7 +105,7 @@ class FMIBinding:
         return error
 
     def guard(self, call: str, t: float, function: Any, *args: Any) -> Any:
-        """``function(*args)`` (an FMPy call), its failure as :meth:`fail`'s line."""
+        """``function(*args)`` (an FMPy call), its failure as `fail`'s line."""
         from fmpy.fmi1 import FMICallException
 
         try:
@@ -190,7 +190,7 @@ class FMIBinding:
 
     def bind(self, *layouts: SignalLayout) -> None:
         """Pre-bind the raw ctypes calls of the per-step path (FMPy set their argtypes)
-        to the instance and to each block of ``layouts`` (after :meth:`load`)."""
+        to the instance and to each block of ``layouts`` (after `load`)."""
         self._dll = self.fmu.dll
         self._component = self.fmu.component
         for block in (b for layout in layouts for b in layout.blocks):
@@ -253,7 +253,7 @@ class FMIBinding:
         """The Co-Simulation step (set inputs, do step, get outputs) as a closure over the
         pre-bound calls and buffers: the hot path, no allocation, no attribute lookups.
         Layouts of one 64-bit floating-point block each get the version's own closure
-        (:meth:`_real_step`); any other the general one (:meth:`_typed_step`)."""
+        (`_real_step`); any other the general one (`_typed_step`)."""
         if inputs.direct and outputs.direct:
             empty = self.block([])
             return self._real_step(inputs.blocks[0] if inputs.blocks else empty,
@@ -333,11 +333,11 @@ class FMIBinding:
         return self._state_call(0, t)
 
     def set_state(self, state: Any, t: float) -> None:
-        """Restore a snapshot from :meth:`get_state`."""
+        """Restore a snapshot from `get_state`."""
         self._state_call(1, t, state)
 
     def free_state(self, state: Any, t: float) -> None:
-        """Release a snapshot from :meth:`get_state`."""
+        """Release a snapshot from `get_state`."""
         self._state_call(2, t, state)
 
     def serialize_state(self, state: Any, t: float) -> bytes:
@@ -345,7 +345,7 @@ class FMIBinding:
         return bytes(self._state_call(3, t, state))
 
     def deserialize_state(self, data: bytes, t: float) -> Any:
-        """A snapshot from the bytes of :meth:`serialize_state`."""
+        """A snapshot from the bytes of `serialize_state`."""
         return self._state_call(4, t, bytes(data))
 
     # -- Model Exchange ----------------------------------------------------------------

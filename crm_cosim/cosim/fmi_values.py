@@ -1,10 +1,10 @@
 """How an FMU's values travel.
 
-* :class:`ValueType`: one entry of a binding's type table (an FMI type's ctypes type, its
+* `ValueType`: one entry of a binding's type table (an FMI type's ctypes type, its
   set/get functions and how a number becomes a value of it);
-* :class:`ValueBlock`: the value references of variables of one type, and one ctypes buffer
+* `ValueBlock`: the value references of variables of one type, and one ctypes buffer
   of that type holding all their values (an array variable holds several);
-* :class:`SignalLayout`: a plant's ``inputs`` or ``outputs`` array of floats over its
+* `SignalLayout`: a plant's ``inputs`` or ``outputs`` array of floats over its
   blocks.  When every variable is a floating-point one of 64 bits, the plant's array *is*
   the one block's buffer (the FMI calls read and write it directly, allocating nothing);
   otherwise the layout converts between the plant's floats and the blocks' typed buffers.
@@ -57,9 +57,9 @@ class ValueType:
 
 class ValueBlock:
     """The value references of variables of one FMI type and one ctypes buffer of that
-    type; :attr:`values` is a NumPy view on the buffer.  ``sizes`` gives the number of
+    type; `values` is a NumPy view on the buffer.  ``sizes`` gives the number of
     values of each variable (1 for a scalar, the product of its dimensions for an array;
-    default all 1).  :meth:`FMIBinding.bind` attaches the raw set/get calls."""
+    default all 1).  `FMIBinding.bind` attaches the raw set/get calls."""
 
     def __init__(self, value_type: ValueType, references: Sequence[int],
                  sizes: Sequence[int] | None = None) -> None:
@@ -77,7 +77,7 @@ class ValueBlock:
 
 @dataclass(frozen=True)
 class LayoutEntry:
-    """One variable of a :class:`SignalLayout`: its name, value reference, FMI type,
+    """One variable of a `SignalLayout`: its name, value reference, FMI type,
     shape (``()`` for a scalar) and whether it is a discrete-time variable."""
 
     name: str
@@ -93,13 +93,13 @@ class LayoutEntry:
 
 
 class SignalLayout:
-    """A plant's float array (:attr:`values`) over the :class:`ValueBlock` objects of its
+    """A plant's float array (`values`) over the `ValueBlock` objects of its
     variables, one block per (type, discrete) pair, the values of each variable contiguous
     in the array and in model-description order of ``entries``.
 
-    :attr:`direct` is true when the array is the one block's buffer (only 64-bit
-    floating-point variables, all continuous or all discrete): :meth:`pack` and
-    :meth:`unpack` then do nothing, and stepping such a plant costs what it always did.
+    `direct` is true when the array is the one block's buffer (only 64-bit
+    floating-point variables, all continuous or all discrete): `pack` and
+    `unpack` then do nothing, and stepping such a plant costs what it always did.
     """
 
     def __init__(self, entries: Sequence[LayoutEntry], real: ValueType) -> None:
@@ -144,11 +144,11 @@ class SignalLayout:
                      for name in element_names(entry.name, entry.shape))
 
     def discrete_values(self) -> np.ndarray:
-        """The discrete-time variables' values of :attr:`values` (a copy)."""
+        """The discrete-time variables' values of `values` (a copy)."""
         return self.values[self._discrete_positions]
 
     def pack(self, plant: str) -> None:
-        """Convert :attr:`values` into the blocks' buffers (before they are written)."""
+        """Convert `values` into the blocks' buffers (before they are written)."""
         if self.direct:
             return
         values = self.values
@@ -156,7 +156,7 @@ class SignalLayout:
             packer(block, values[positions], plant)
 
     def unpack(self) -> None:
-        """Copy the blocks' buffers into :attr:`values` (after they were read)."""
+        """Copy the blocks' buffers into `values` (after they were read)."""
         if self.direct:
             return
         values = self.values
@@ -195,7 +195,7 @@ TEXT_TYPES = ("String", "Binary")
 
 
 class TextLayout:
-    """A plant's String and Binary variables (scalars): :attr:`values` is a list, one
+    """A plant's String and Binary variables (scalars): `values` is a list, one
     Python object per variable (``str`` or ``bytes``), in the order of ``entries``
     (``(name, value reference, FMI type)``); the binding reads and writes each type's
     value references in one call."""
@@ -205,7 +205,7 @@ class TextLayout:
         self.names = tuple(name for name, _, _ in self.entries)
         self.values: list[Any] = ["" if kind == "String" else b""
                                   for _, _, kind in self.entries]
-        #: per type: its value references and their positions in :attr:`values`
+        #: per type: its value references and their positions in `values`
         self.groups = {kind: ([r for _, r, k in self.entries if k == kind],
                               [i for i, (_, _, k) in enumerate(self.entries) if k == kind])
                        for kind in TEXT_TYPES if any(k == kind for _, _, k in self.entries)}

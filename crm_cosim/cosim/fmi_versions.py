@@ -1,7 +1,7 @@
-"""The FMI versions' bindings: :class:`FMI2Binding` and :class:`FMI3Binding` (their calls,
-their type tables, their Co-Simulation step closures), and :func:`binding_class`, which
+"""The FMI versions' bindings: `FMI2Binding` and `FMI3Binding` (their calls,
+their type tables, their Co-Simulation step closures), and `binding_class`, which
 picks one by a model description's version.  What they share is
-:class:`~crm_cosim.cosim.fmi_binding.FMIBinding`."""
+`FMIBinding`."""
 
 from __future__ import annotations
 
@@ -224,7 +224,7 @@ class FMI3Binding(FMIBinding):
     def _real_step(self, inputs: ValueBlock, outputs: ValueBlock, layout: SignalLayout
                    ) -> Callable[[float, float], None]:
         """fmi3SetFloat64, fmi3DoStep, fmi3GetFloat64 on pre-bound buffers; a step whose
-        FMU asks to terminate raises :class:`~crm_cosim.cosim.plant.PlantTerminated`, one
+        FMU asks to terminate raises `PlantTerminated`, one
         that ends early otherwise is an error (see the base)."""
         component, set_real, get_real = self._component, inputs.raw_set, outputs.raw_get
         in_vr, in_c, n_in, nv_in = (inputs.references, inputs.buffer, inputs.n_references,

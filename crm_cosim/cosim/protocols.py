@@ -3,7 +3,7 @@
 A *controller* is a function of time and measured outputs returning inputs (excitation
 signals, the MPC).  An *observer* receives everything that happens in a run (the MCAP
 recorder, progress bars, metrics).  Controllers never call observers directly: they
-publish through the :class:`RunContext` the orchestrator hands them, and the orchestrator
+publish through the `RunContext` the orchestrator hands them, and the orchestrator
 forwards to every observer.
 """
 
@@ -57,7 +57,7 @@ class PlantInfo:
     and ``output_fields`` describe the variables behind ``inputs``/``outputs`` (types and
     shapes); empty means one float scalar per name.  ``text_input_fields`` and
     ``text_output_fields`` name its String and Binary variables, whose values observers
-    get through :meth:`Observer.on_text`."""
+    get through `Observer.on_text`."""
 
     name: str
     inputs: tuple[str, ...]
@@ -124,7 +124,7 @@ class Controller(Protocol):
 class Observer:
     """Base observer: every hook is a no-op, override what you need.
 
-    Arrays passed to :meth:`on_step` are owned by the orchestrator and reused between
+    Arrays passed to `on_step` are owned by the orchestrator and reused between
     steps: copy what you keep.
     """
 
@@ -141,7 +141,7 @@ class Observer:
         ended at ``t`` and the outputs at ``t``."""
 
     def on_text(self, t: float, plant: str, inputs: list[Any], outputs: list[Any]) -> None:
-        """Before :meth:`on_step` of a plant with String or Binary variables: their values
+        """Before `on_step` of a plant with String or Binary variables: their values
         (``str``/``bytes``, in the order of its ``text_input_fields`` and
         ``text_output_fields``); the lists are the plant's own, copy what you keep."""
 

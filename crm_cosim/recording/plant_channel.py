@@ -1,4 +1,4 @@
-"""One plant's channel of the log: :class:`PlantChannel`, its pre-built JSON template of a
+"""One plant's channel of the log: `PlantChannel`, its pre-built JSON template of a
 communication step (floats, integers, Booleans, arrays, Strings and Binaries as the plant's
 fields describe them)."""
 
@@ -19,7 +19,7 @@ class PlantChannel:
 
     Float values are written with ``%r`` (the shortest repr that round-trips), integers
     with ``%d``, booleans as ``true``/``false`` and arrays as (nested) JSON arrays, as the
-    plant's :class:`~crm_cosim.cosim.protocols.SignalField` objects say; a plant of float
+    plant's `SignalField` objects say; a plant of float
     scalars only (most) pays nothing for the others."""
 
     __slots__ = ("log", "mirror", "steps", "template", "n_values", "input_fields",
@@ -80,7 +80,7 @@ def text_json(value: Any) -> str:
 
 
 def _field_template(field: Any) -> str:
-    """The ``%`` template of one field's values (see :class:`_PlantChannel`)."""
+    """The ``%`` template of one field's values (see `_PlantChannel`)."""
     one = {"float": "%r", "integer": "%d", "boolean": "%s"}[field.number]
     text = one
     for size in reversed(field.shape):

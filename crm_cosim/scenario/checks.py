@@ -1,6 +1,6 @@
 """Checks across keys (references between phases, models and controllers; periods and
 sizes) and against the FMUs a scenario names (files, binaries, variables), using
-:mod:`crm_cosim.cosim.fmi` only."""
+`crm_cosim.cosim.fmi` only."""
 
 from __future__ import annotations
 
@@ -142,6 +142,17 @@ def check_consistency(scenario: Scenario) -> None:
                         + ", ".join(f"{p:g}" for p in sorted(periods)))
 
 
+def unused_tables(scenario: Scenario) -> list[str]:
+    """One message per table that is valid but takes no part in the run: a controller no
+    phase names in its ``controller`` key (a scenario may fit a model without controlling,
+    so an unused model is not one)."""
+    keys = {"controller": "controller", **{n: f"controllers.{n}" for n in scenario.controllers}}
+    used = {name for phase in scenario.phases for name in phase.controllers}
+    return [f"{scenario.source or 'scenario'}: {keys[name]}: no phase uses controller "
+            f"{name!r}, so it never runs (name it in a phase: controller = \"{name}\")"
+            for name in scenario.all_controllers if name not in used]
+
+
 def _short(name: str) -> str:
     return name.split(".", 1)[1] if "." in name else name
 
@@ -157,12 +168,20 @@ def resolve_fmu_path(scenario: Scenario, plant: PlantSpec) -> Path:
     return _relative_to_scenario(scenario, plant.source)
 
 
+def resolve_replay_path(scenario: Scenario, plant: PlantSpec) -> Path:
+    """The log a replay plant replays: a shipped log by its name (``"plate_force_log"``),
+    else the given path, relative to the scenario file."""
+    from crm_cosim.builtin.shipped import shipped_log
+
+    return shipped_log(str(plant.replay)) or _relative_to_scenario(scenario, str(plant.replay))
+
+
 def plant_file(scenario: Scenario, plant: PlantSpec) -> Path:
-    """The file a plant runs from: its FMU (see :func:`resolve_fmu_path`) or the log it
-    replays, relative to the scenario file."""
+    """The file a plant runs from: its FMU (see `resolve_fmu_path`) or the log it
+    replays (see `resolve_replay_path`)."""
     if plant.fmu is not None:
         return resolve_fmu_path(scenario, plant)
-    return _relative_to_scenario(scenario, str(plant.replay))
+    return resolve_replay_path(scenario, plant)
 
 
 def _relative_to_scenario(scenario: Scenario, file: str) -> Path:
@@ -231,7 +250,7 @@ def _replay_columns(scenario: Scenario, index: int, plant: PlantSpec) -> PlantFi
     """Variables of a replay plant from its CSV header (the data are read by the plant)."""
     import csv
 
-    path = _relative_to_scenario(scenario, str(plant.replay))
+    path = resolve_replay_path(scenario, plant)
     key = f"plants[{index}].replay"
     try:
         with path.open(newline="") as handle:
@@ -252,7 +271,7 @@ def _replay_columns(scenario: Scenario, index: int, plant: PlantSpec) -> PlantFi
 def plant_variables(scenario: Scenario) -> dict[str, PlantFileInfo]:
     """Per plant: its FMU path, FMI version and variable names by causality.
 
-    Raises :class:`ScenarioError` for a missing or unreadable FMU.
+    Raises [`ScenarioError`][crm_cosim.errors.ScenarioError] for a missing or unreadable FMU.
     """
     from crm_cosim.cosim.fmi import missing_binary, read_fmu
     from crm_cosim.errors import FMUError

@@ -1,8 +1,8 @@
-# The documentation site: `python -m mkdocs build --strict -f docs/mkdocs.yml`
+# The documentation site: `python -m mkdocs build` (or `serve`) from the repository's root
 # (tests/docs/test_site.py builds it so a broken link or API reference fails).
 site_name: crm-cosim
 site_description: Cluster regression model control of FMU plants, recorded to MCAP.
-docs_dir: manual
+docs_dir: docs/manual
 strict: true
 
 theme:
@@ -13,6 +13,7 @@ theme:
 
 nav:
   - Home: index.md
+  - Installing: installing.md
   - The cluster regression model: model.md
   - Plants as FMUs: fmus.md
   - Closed-loop control: control.md
@@ -28,7 +29,7 @@ nav:
 
 # the scenario key table of scenarios.md is generated from the schema's descriptions
 hooks:
-  - scenario_keys.py
+  - docs/scenario_keys.py
 
 validation:
   omitted_files: warn
@@ -36,11 +37,17 @@ validation:
   unrecognized_links: warn
   anchors: warn
 
+# identifiers in tables never break mid-word; long code lines wrap instead of scrolling
+extra_css:
+  - stylesheets/extra.css
+
 markdown_extensions:
   - toc:
       permalink: true
   - tables
   - admonition
+  - pymdownx.highlight:  # a block's language as a class (language-text: program output)
+      pygments_lang_class: true
   - pymdownx.superfences
 
 plugins:
@@ -49,9 +56,14 @@ plugins:
       default_handler: python
       handlers:
         python:
-          paths: [..]
+          paths: [.]
           options:
-            docstring_style: sphinx
+            docstring_style: google
+            extensions:
+              - docs/griffe_pydantic_fields.py:PydanticFields
+            merge_init_into_class: true
+            show_signature_annotations: true
+            separate_signature: true
             show_source: false
             show_root_heading: true
             members_order: source
