@@ -140,6 +140,14 @@ class SumSignal(Signal):
         return total
 
 
+#: each signal class by the name a scenario's ``excitation.type`` gives it (the scenario's
+#: signal tables have the classes' parameters, by the same names and with the same defaults)
+SIGNAL_KINDS: dict[str, type[Signal]] = {
+    "schroeder": SchroederSweep, "cubic_sine": CubicSine, "sine": Sine, "chirp": Chirp,
+    "prbs": PRBS, "constant": Constant, "sum": SumSignal,
+}
+
+
 class SignalController:
     """Drives plant inputs with excitation signals: the controller-protocol adapter.
 

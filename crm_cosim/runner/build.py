@@ -28,24 +28,16 @@ from crm_cosim.scenario.checks import PlantFileInfo
 
 # ------------------------------------------------------------------------- signals
 def build_signal(spec: Any, seed: int = 0) -> excitation.Signal:
-    """An excitation signal from its scenario table."""
-    kind = spec.type
-    if kind == "schroeder":
-        return excitation.SchroederSweep(spec.period, spec.n_harmonics, spec.amplitude)
-    if kind == "cubic_sine":
-        return excitation.CubicSine(spec.amplitude, spec.omega)
-    if kind == "sine":
-        return excitation.Sine(spec.amplitude, spec.omega, spec.phase)
-    if kind == "chirp":
-        return excitation.Chirp(spec.f0, spec.f1, spec.duration, spec.amplitude, spec.t0)
-    if kind == "prbs":
-        return excitation.PRBS(spec.amplitude, spec.hold,
-                               seed if spec.seed is None else spec.seed, spec.t0)
-    if kind == "constant":
-        return excitation.Constant(spec.value)
-    if kind == "sum":
-        return excitation.SumSignal(tuple(build_signal(term, seed) for term in spec.terms))
-    raise ScenarioError(f"unknown signal type {kind!r}")
+    """An excitation signal from its scenario table: the class its ``type`` names, with
+    the table's parameters (a PRBS without its own ``seed`` takes ``seed``, the
+    scenario's ``seeds.excitation``)."""
+    parameters = {name: getattr(spec, name) for name in type(spec).model_fields
+                  if name != "type"}
+    if spec.type == "prbs" and parameters["seed"] is None:
+        parameters["seed"] = seed
+    if spec.type == "sum":
+        parameters["terms"] = tuple(build_signal(term, seed) for term in spec.terms)
+    return excitation.SIGNAL_KINDS[spec.type](**parameters)
 
 
 class ControllerGroup:
