@@ -48,8 +48,9 @@ def test_state_event_handled_at_the_rk4_step_end(bouncing_ball):
 @pytest.mark.parametrize("integrator", ["cvode", "rk4"])
 def test_time_event_hits_its_time_exactly(bouncing_ball, integrator):
     # the kick at t = 0.205 falls inside a communication step: the interval is split there
-    t, h, v = run(bouncing_ball, duration=0.6, integrator=integrator, integrator_step=0.001,
-                  tolerance=1e-10, parameters={"t_kick": 0.205, "dv": 3.0})
+    own = {"integrator_step": 0.001} if integrator == "rk4" else {"tolerance": 1e-10}
+    t, h, v = run(bouncing_ball, duration=0.6, integrator=integrator, **own,
+                  parameters={"t_kick": 0.205, "dv": 3.0})
     t_kick = 0.205
     h_kick, v_kick = 1.0 - 0.5 * G * t_kick**2, -G * t_kick + 3.0
     tau = t - t_kick
