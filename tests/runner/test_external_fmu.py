@@ -69,11 +69,13 @@ def test_integrator_keys_only_apply_to_model_exchange(tmp_path: Path) -> None:
     with pytest.raises(ScenarioError, match=r"plants\[0\]: integrator, integrator_step only "
                                             r"apply to kind = \"me\""):
         load_scenario(scenario, check_fmus=False)
-    spec = load_scenario(scenario, overrides=["plants.lorenz.kind=me",
-                                              "plants.lorenz.integrator=cvode",
-                                              "plants.lorenz.tolerance=1e-8"],
+    spec = load_scenario(scenario, overrides=["plants.lorenz.kind=me"],
                          check_fmus=False).plants[0]
-    assert (spec.kind, spec.integrator, spec.tolerance) == ("me", "cvode", 1e-8)
+    assert (spec.kind, spec.integrator, spec.integrator_step) == ("me", "rk4", 0.001)
+    with pytest.raises(ScenarioError, match=r"'integrator_step' only applies to integrator = "
+                                            r"\"rk4\", not \"cvode\""):  # not ignored
+        load_scenario(scenario, overrides=["plants.lorenz.kind=me",
+                                           "plants.lorenz.integrator=cvode"], check_fmus=False)
 
 
 VAN_DER_POL = """
