@@ -60,3 +60,20 @@ def test_a_table_without_an_optimizer_gets_the_models_own():
 def test_a_threshold_for_least_squares_is_refused_not_ignored():
     with pytest.raises(ScenarioError, match=r'least squares \("lstsq"\) has none'):
         spec("model.threshold=0.1")  # the scenario names optimizer = "lstsq"
+
+
+def test_the_model_tables_defaults_are_the_models():
+    """One default per setting: each key the model table shares with a model's constructor
+    has that constructor's default (``optimizer``: see above; a scenario's ``n_clusters``
+    may also be "auto")."""
+    import inspect
+
+    from crm_cosim.scenario.schema import ModelSpec
+
+    for model in (ClusterRegressionModel, SINDYc):
+        parameters = inspect.signature(model).parameters
+        shared = (set(ModelSpec.model_fields) & set(parameters)) - {"optimizer"}
+        assert shared, model
+        for name in shared:
+            assert ModelSpec.model_fields[name].default == parameters[name].default, \
+                (model.__name__, name)
