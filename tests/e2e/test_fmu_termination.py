@@ -5,6 +5,7 @@ replayed log says the same (issue 25)."""
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -50,9 +51,9 @@ def test_a_terminating_fmu_completes_the_run(tmp_path: Path, version: str, kind:
     no_traceback(result.stdout, result.stderr)
     assert result.returncode == 0, result.stderr
     assert "scenario stair: completed, 3 s simulated" in result.stdout
-    assert "ended by           plant 'st' at t = 3 s: the FMU requested termination" \
-        in result.stdout
-    assert "phases not run     c" in result.stdout
+    assert re.search(r"ended by +plant 'st' at t = 3 s: the FMU requested termination",
+                     result.stdout)
+    assert re.search(r"phases not run +c\n", result.stdout)
     events = check_log(log, "completed")
     kinds = {e["details"].get("kind"): e["message"] for e in events}
     assert kinds["plant_terminated"] == ("plant 'st' ended the run at t=3: the FMU "
@@ -67,4 +68,4 @@ def test_a_terminating_fmu_completes_the_run(tmp_path: Path, version: str, kind:
     assert metrics["phases_not_run"] == ["c"]
     replayed = cli("replay", log, cwd=tmp_path)
     assert replayed.returncode == 0, replayed.stderr
-    assert "phases not run     c" in replayed.stdout
+    assert re.search(r"phases not run +c\n", replayed.stdout)

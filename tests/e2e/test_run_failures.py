@@ -44,7 +44,9 @@ def test_a_silent_discard_is_the_fmus_request_to_end_the_run(crashy_dir: Path,
                  cwd=crashy_dir)
     no_traceback(result.stdout, result.stderr)
     assert result.returncode == 0, result.stderr
-    assert "plant 'lag' at t = 3.49 s: the FMU requested termination" in result.stdout
+    # (the summary wraps long values at 100 columns)
+    assert "plant 'lag' at t = 3.49 s: the FMU requested termination" \
+        in " ".join(result.stdout.split())
     check_log(log, "completed")
 
 
