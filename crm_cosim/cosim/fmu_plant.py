@@ -233,6 +233,8 @@ class FMUPlant(Plant):
             raise self._not_initialised()
         self.binding.set_state(state, t)
         self._time = t
+        # the FMU's inputs are the snapshot's now: write the plant's again at the next step
+        self._texts_written = None
         self._restored(t)
         self._read_outputs(t)
 
@@ -355,6 +357,8 @@ class ModelExchangePlant(FMUPlant):
         self.system.time = t
         self.system.get_states()
         self.integrator.restart(t)
+        self._held[:] = np.nan  # unlike any input: every input is written at the next step
+        self._held_discrete = np.full_like(self._held_discrete, np.nan)
 
     def _event_iteration(self, t: float, initial: bool = False,
                          inputs: Sequence[Any] = (), texts: bool = False) -> None:

@@ -12,6 +12,7 @@ inputs are set in event mode.
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -158,7 +159,7 @@ def test_strings_and_binaries_travel_as_python_objects(types_fmus, kind, isolati
         run.run_phase("run", 2 * STEP)
         assert a.text_outputs == ['héllo "x"', b"abc"]
         # the String input is discrete: a Model Exchange plant sets it in event mode
-        assert b.text_inputs == ['héllo "x"'] and b.text_outputs == ["none"]
+        assert b.text_inputs == b.text_outputs == ['héllo "x"']
 
 
 def test_what_cannot_be_connected_or_set_is_one_line(types_fmus):
@@ -228,9 +229,9 @@ def test_an_fmu_of_scheduled_execution_only_is_told_what_it_is(types_fmus, tmp_p
         archive.extractall(folder)
     description = folder / "modelDescription.xml"
     text = description.read_text()
-    text = text.replace('<ModelExchange modelIdentifier="types3"/>', "").replace(
-        '<CoSimulation modelIdentifier="types3" canHandleVariableCommunicationStepSize="true"/>',
-        '<ScheduledExecution modelIdentifier="types3"/>')
+    text = re.sub(r"<ModelExchange [^>]*/>", "", text)
+    text = re.sub(r"<CoSimulation [^>]*/>", '<ScheduledExecution modelIdentifier="types3"/>',
+                  text)
     description.write_text(text)
     with pytest.raises(FMUError) as refused:
         open_fmu_plant(folder)
@@ -238,3 +239,30 @@ def test_an_fmu_of_scheduled_execution_only_is_told_what_it_is(types_fmus, tmp_p
         "FMU se offers only Scheduled Execution (FMI 3 'SE', a scheduler activating its "
         "model partitions), which crm-cosim does not run; a plant needs Co-Simulation or "
         "Model Exchange")
+
+
+@pytest.mark.parametrize("isolation", ["none", "process"])
+@pytest.mark.parametrize("kind", ["cs", "me"])
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+def test_inputs_are_written_again_after_an_fmu_state_is_restored(types_fmus, version, kind,
+                                                                isolation):
+    integer, discrete = ("integer", "real_discrete") if version == "2.0" else ("int32", "f64_discrete")
+    plant = open_fmu_plant(types_fmus[version], kind=kind, isolation=isolation,
+                           inputs=[f"{integer}_in", f"{discrete}_in", "string_in"],
+                           outputs=[f"{integer}_out", f"{discrete}_out", "string_out"])
+    plant.initialize(0.0)
+    try:
+        plant.inputs[:] = [1.0, 1.5]
+        plant.text_inputs[0] = "one"
+        plant.step(0.0, STEP)
+        state = plant.get_state()  # the FMU holds 1, 1.5 and "one" here
+        plant.inputs[:] = [5.0, 5.5]
+        plant.text_inputs[0] = "five"
+        plant.step(STEP, STEP)
+        plant.set_state(state, STEP)  # back to 1, 1.5, "one": the plant's say 5, 5.5, "five"
+        plant.step(STEP, STEP)
+        assert plant.outputs.tolist() == [5.0, 5.5]
+        assert plant.text_outputs == ["five"]
+        plant.free_state(state)
+    finally:
+        plant.terminate()

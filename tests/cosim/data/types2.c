@@ -145,16 +145,14 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
     for (i = 0; i < n; i++) {
         const Var *var = find_var(vr[i]);
         if (!may_get(m, var, T_STRING)) return fail(c, "fmi2GetString");
-        v[i] = var->vr == 6 ? m->string_in : m->label;
+        /* string_out: string_in once it is set, else the label */
+        v[i] = var->vr == 6 || m->string_in[0] ? m->string_in : m->label;
     }
     return fmi2OK;
 }
 
 #define UNSUPPORTED(name, ...) \
     fmi2Status name(__VA_ARGS__) { (void)c; return fmi2Error; }
-UNSUPPORTED(fmi2GetFMUstate, fmi2Component c, fmi2FMUstate *s)
-UNSUPPORTED(fmi2SetFMUstate, fmi2Component c, fmi2FMUstate s)
-UNSUPPORTED(fmi2FreeFMUstate, fmi2Component c, fmi2FMUstate *s)
 UNSUPPORTED(fmi2SerializedFMUstateSize, fmi2Component c, fmi2FMUstate s, size_t *n)
 UNSUPPORTED(fmi2SerializeFMUstate, fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n)
 UNSUPPORTED(fmi2DeSerializeFMUstate, fmi2Component c, const fmi2Byte b[], size_t n,
@@ -172,6 +170,27 @@ UNSUPPORTED(fmi2GetIntegerStatus, fmi2Component c, const fmi2StatusKind k, fmi2I
 UNSUPPORTED(fmi2GetStringStatus, fmi2Component c, const fmi2StatusKind k, fmi2String *v)
 UNSUPPORTED(fmi2GetRealStatus, fmi2Component c, const fmi2StatusKind k, fmi2Real *v)
 UNSUPPORTED(fmi2GetBooleanStatus, fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v)
+
+/* FMU states: copies of the model */
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) {
+    Model *copy = (Model *)malloc(sizeof(Model));
+    if (copy == NULL) return fmi2Error;
+    *copy = ((Instance *)c)->m;
+    *state = copy;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
+    ((Instance *)c)->m = *(Model *)state;
+    return fmi2OK;
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
+    (void)c;
+    free(*state);
+    *state = NULL;
+    return fmi2OK;
+}
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_prior_state) {
     Model *m = &((Instance *)c)->m;

@@ -3,8 +3,8 @@
   guid="{9e8d7c6b-5a4f-4e3d-8c2b-1a0f9e8d7c6b}" generationTool="crm-cosim tests"
   description="every FMI 2 type as an input echoed by an output, and x' = real_in"
   variableNamingConvention="flat" numberOfEventIndicators="0">
-  <ModelExchange modelIdentifier="types2"/>
-  <CoSimulation modelIdentifier="types2" canHandleVariableCommunicationStepSize="true"/>
+  <ModelExchange modelIdentifier="types2" canGetAndSetFMUstate="true"/>
+  <CoSimulation modelIdentifier="types2" canHandleVariableCommunicationStepSize="true" canGetAndSetFMUstate="true"/>
   <TypeDefinitions>
     <SimpleType name="Colour">
       <Enumeration>

@@ -213,7 +213,8 @@ EXPORT fmi3Status fmi3GetString(fmi3Instance c, const fmi3ValueReference vr[], s
     for (i = 0; i < n; i++) {
         const Var *var = find_var(vr[i]);
         if (!may_get(m, var, T_STRING)) return fail(c, "fmi3GetString");
-        v[i] = var->vr == 15 ? m->string_in : m->label;
+        /* string_out: string_in once it is set, else the label */
+        v[i] = var->vr == 15 || m->string_in[0] ? m->string_in : m->label;
     }
     return fmi3OK;
 }
@@ -248,6 +249,27 @@ EXPORT fmi3Status fmi3GetBinary(fmi3Instance c, const fmi3ValueReference vr[], s
         v[i] = m->binary;
         sizes[i] = m->binary_size;
     }
+    return fmi3OK;
+}
+
+/* FMU states: copies of the model */
+EXPORT fmi3Status fmi3GetFMUState(fmi3Instance c, fmi3FMUState *state) {
+    Model *copy = (Model *)malloc(sizeof(Model));
+    if (copy == NULL) return fmi3Error;
+    *copy = ((Instance *)c)->m;
+    *state = copy;
+    return fmi3OK;
+}
+
+EXPORT fmi3Status fmi3SetFMUState(fmi3Instance c, fmi3FMUState state) {
+    ((Instance *)c)->m = *(Model *)state;
+    return fmi3OK;
+}
+
+EXPORT fmi3Status fmi3FreeFMUState(fmi3Instance c, fmi3FMUState *state) {
+    (void)c;
+    free(*state);
+    *state = NULL;
     return fmi3OK;
 }
 
@@ -346,9 +368,6 @@ NOT_PROVIDED(fmi3EnterConfigurationMode)
 NOT_PROVIDED(fmi3ExitConfigurationMode)
 NOT_PROVIDED(fmi3EnterStepMode)
 NOT_PROVIDED(fmi3EvaluateDiscreteStates)
-NOT_PROVIDED(fmi3GetFMUState)
-NOT_PROVIDED(fmi3SetFMUState)
-NOT_PROVIDED(fmi3FreeFMUState)
 NOT_PROVIDED(fmi3SerializedFMUStateSize)
 NOT_PROVIDED(fmi3SerializeFMUState)
 NOT_PROVIDED(fmi3DeserializeFMUState)

@@ -3,8 +3,8 @@
   instantiationToken="{4b1d7c2e-8f3a-4e6b-9c5d-1a2b3c4d5e6f}" generationTool="crm-cosim tests"
   description="every numeric FMI 3 type as an input echoed by an output, an array, Strings, and x' = f64_in"
   variableNamingConvention="flat">
-  <ModelExchange modelIdentifier="types3"/>
-  <CoSimulation modelIdentifier="types3" canHandleVariableCommunicationStepSize="true"/>
+  <ModelExchange modelIdentifier="types3" canGetAndSetFMUState="true"/>
+  <CoSimulation modelIdentifier="types3" canHandleVariableCommunicationStepSize="true" canGetAndSetFMUState="true"/>
   <TypeDefinitions>
     <EnumerationType name="Colour">
       <Item name="red" value="1"/>

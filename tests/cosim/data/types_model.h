@@ -2,8 +2,8 @@
  * The model of the test-only "types" FMUs (types2.c: FMI 2.0, types3.c: FMI 3.0; both
  * Co-Simulation and Model Exchange): one input of every numeric type of its version, each
  * with an output that echoes it (out = in), an array input whose output is twice it
- * (FMI 3), a String input and output and a String parameter `label` that the String
- * output echoes, an FMI 3 Binary input echoed by a Binary output, and a state x with
+ * (FMI 3), a String input and output and a String parameter `label` (the String output
+ * echoes the input once it is set, else the label), an FMI 3 Binary input echoed by a Binary output, and a state x with
  * x' = the Float64/Real input.
  *
  * Every value is kept as a double (the test values are small integers or exact floats).
