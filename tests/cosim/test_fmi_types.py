@@ -246,7 +246,8 @@ def test_an_fmu_of_scheduled_execution_only_is_told_what_it_is(types_fmus, tmp_p
 @pytest.mark.parametrize("version", ["2.0", "3.0"])
 def test_inputs_are_written_again_after_an_fmu_state_is_restored(types_fmus, version, kind,
                                                                 isolation):
-    integer, discrete = ("integer", "real_discrete") if version == "2.0" else ("int32", "f64_discrete")
+    integer, discrete = ("integer", "real_discrete") if version == "2.0" \
+        else ("int32", "f64_discrete")
     plant = open_fmu_plant(types_fmus[version], kind=kind, isolation=isolation,
                            inputs=[f"{integer}_in", f"{discrete}_in", "string_in"],
                            outputs=[f"{integer}_out", f"{discrete}_out", "string_out"])
