@@ -148,12 +148,16 @@ class SignalLayout:
         return self.values[self._discrete_positions]
 
     def pack(self, plant: str) -> None:
-        """Convert `values` into the blocks' buffers (before they are written)."""
+        """Convert `values` into the blocks' buffers (before they are written), and put
+        the converted values back into `values`: what a log records of the inputs is what
+        the FMU got (an Int8 driven with 300 shows 127)."""
         if self.direct:
             return
         values = self.values
         for block, positions, packer in self._converters:
             packer(block, values[positions], plant)
+            if block.type.number != "float":
+                values[positions] = block.values
 
     def unpack(self) -> None:
         """Copy the blocks' buffers into `values` (after they were read)."""

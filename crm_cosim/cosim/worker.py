@@ -100,9 +100,15 @@ class _Served:
 
 
 def _copies(plant: Any, inputs: Any, outputs: Any) -> tuple[tuple[int, int, int], ...]:
-    """``memmove`` arguments: block inputs -> plant inputs, plant outputs -> block outputs."""
-    return ((plant.inputs.ctypes.data, inputs.ctypes.data, inputs.nbytes),
-            (outputs.ctypes.data, plant.outputs.ctypes.data, outputs.nbytes))
+    """``memmove`` arguments: block inputs -> plant inputs, plant outputs -> block outputs,
+    and for a plant that converts its inputs (integer or Boolean variables) its inputs as
+    converted -> block inputs, so the parent sees what the FMU got."""
+    copies = ((plant.inputs.ctypes.data, inputs.ctypes.data, inputs.nbytes),
+              (outputs.ctypes.data, plant.outputs.ctypes.data, outputs.nbytes))
+    layout = getattr(plant, "_input_layout", None)
+    if layout is not None and not layout.direct:
+        copies += ((inputs.ctypes.data, plant.inputs.ctypes.data, inputs.nbytes),)
+    return copies
 
 
 def serve(request_fd: int, reply_fd: int, block_fd: int, n_in: int, n_out: int) -> None:
@@ -114,6 +120,7 @@ def serve(request_fd: int, reply_fd: int, block_fd: int, n_in: int, n_out: int) 
     perf_counter = time.perf_counter
     memmove = ctypes.memmove
     bound: Any = None
+    converts = False
     while True:
         deadline = perf_counter() + SPIN_SECONDS
         while seq[0] == answered and perf_counter() < deadline:
@@ -127,9 +134,12 @@ def serve(request_fd: int, reply_fd: int, block_fd: int, n_in: int, n_out: int) 
             try:
                 if bound is None:  # the copies of the hot path, as raw memory moves
                     bound = _copies(plant, inputs, outputs)
+                    converts = len(bound) > 2
                 memmove(*bound[0])
                 plant.step(times[0], times[1])
                 memmove(*bound[1])
+                if converts:  # the inputs as the FMU got them (integers, Booleans)
+                    memmove(*bound[2])
             except BaseException as error:  # noqa: BLE001 - every failure goes back
                 outputs[:] = plant.outputs
                 seq[1] = answered

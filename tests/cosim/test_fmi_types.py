@@ -267,3 +267,23 @@ def test_inputs_are_written_again_after_an_fmu_state_is_restored(types_fmus, ver
         plant.free_state(state)
     finally:
         plant.terminate()
+
+
+@pytest.mark.parametrize("isolation", ["none", "process"])
+def test_the_inputs_say_what_the_fmu_got(types_fmus, isolation, tmp_path):
+    names = ["int8_in", "uint16_in", "bool_in", "f64_in"]
+    plant = open_fmu_plant(types_fmus["3.0"], name="p", inputs=names,
+                           outputs=[n.replace("_in", "_out") for n in names],
+                           isolation=isolation)
+    log = tmp_path / "inputs.mcap"
+    with Orchestrator([plant], STEP, observers=[MCAPRecorder(log)]) as run:
+        run.start()
+        plant.inputs[:] = [300.0, -0.6, 0.4, 2.5]
+        run.run_phase("run", STEP)
+        assert plant.inputs.tolist() == [127.0, 0.0, 0.0, 2.5]  # as converted
+    with open(log, "rb") as stream:
+        message = [json.loads(m.data) for _, _, m in
+                   make_reader(stream).iter_messages(topics=["/plant/p"])][-1]
+    assert message["inputs"] == {"int8_in": 127, "uint16_in": 0, "bool_in": False,
+                                 "f64_in": 2.5}
+    assert [message["outputs"][n.replace("_in", "_out")] for n in names] == [127, 0, False, 2.5]
