@@ -41,3 +41,14 @@ def element_names(name: str, shape: tuple[int, ...]) -> list[str]:
     if not shape:
         return [name]
     return [f"{name}[{','.join(str(i + 1) for i in index)}]" for index in np.ndindex(*shape)]
+
+
+def connection_problem(source: str, source_kind: str, destination: str, kind: str
+                       ) -> str | None:
+    """Why output ``source`` cannot drive input ``destination``, or ``None``: their kinds
+    (``"number"``, ``"string"``, ``"binary"``) must be the same (every numeric FMI type is
+    a number)."""
+    if source_kind == kind:
+        return None
+    return (f"cannot connect {source!r} ({source_kind}) to {destination!r} ({kind}): a "
+            "number connects to a number, a string to a string, a binary to a binary")

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from crm_cosim.cosim.naming import resolve_variable
+from crm_cosim.cosim.naming import connection_problem, resolve_variable
 from crm_cosim.cosim.plant import Plant, PlantTerminated
 from crm_cosim.cosim.protocols import Controller, Event, Level, Observer, RunInfo
 from crm_cosim.errors import (
@@ -131,11 +131,9 @@ class Orchestrator:
             src_plant, src_values, src_index, src_kind = self._connection_end(source, "output")
             dst_plant, dst_values, dst_index, dst_kind = self._connection_end(destination,
                                                                               "input")
-            if (src_kind == "number") != (dst_kind == "number") or (
-                    src_kind != "number" and src_kind != dst_kind):
-                raise UsageError(f"cannot connect {source!r} ({src_kind}) to {destination!r} "
-                                 f"({dst_kind}): a number connects to a number, a string to "
-                                 "a string, a binary to a binary")
+            problem = connection_problem(source, src_kind, destination, dst_kind)
+            if problem:
+                raise UsageError(problem)
             key = (dst_plant.name, dst_index if dst_kind == "number" else f"text{dst_index}")
             if key in driven:
                 raise UsageError(f"input {destination!r} is connected twice")

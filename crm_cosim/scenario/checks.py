@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from crm_cosim.cosim import fmi
-from crm_cosim.cosim.naming import resolve_variable
+from crm_cosim.cosim.naming import connection_problem, resolve_variable
 from crm_cosim.errors import ScenarioError
 from crm_cosim.scenario.schema import PlantSpec, PointTarget, Scenario
 from crm_cosim.timegrid import steps_in
@@ -408,25 +408,24 @@ def check_plant_variables(scenario: Scenario) -> dict[str, PlantFileInfo]:
             raise _fail(scenario, key, str(error)) from None
 
     def connection_end(name: str, key: str, which: int) -> tuple[str, tuple[str, int]]:
-        """``("number", (plant, column))``, or ``("text", ...)`` for a String/Binary."""
+        """``("number", (plant, column))``, or ``("string"/"binary", ...)``."""
         try:
             return "number", resolve_variable(name, io_names, which)
         except ValueError as error:
             try:
-                return "text", resolve_variable(name, text_names, which)
+                owner, index = resolve_variable(name, text_names, which)
             except ValueError:
                 raise _fail(scenario, key, str(error)) from None
+            variable = text_names[owner][which][index]
+            return info[owner].types[variable].lower(), (owner, index)
 
     driven = set()
     for index, (source, destination) in enumerate(scenario.connections):
         source_kind, _ = connection_end(source, f"connections[{index}][0]", 1)
         kind, end = connection_end(destination, f"connections[{index}][1]", 0)
-        if kind != source_kind:
-            what = {"number": "a number", "text": "a String or Binary"}
-            raise _fail(scenario, f"connections[{index}]",
-                        f"cannot connect {source!r} ({what[source_kind]}) to "
-                        f"{destination!r} ({what[kind]}): a number connects to a number, a "
-                        "String to a String")
+        problem = connection_problem(source, source_kind, destination, kind)
+        if problem:
+            raise _fail(scenario, f"connections[{index}]", problem)
         if kind == "number":
             driven.add(end)
     free_inputs = [(p, column) for p, (ins, _) in io_names.items()

@@ -99,6 +99,36 @@ duration = 1.0
     no_traceback(result.stdout, result.stderr)
     assert result.returncode == 2
     assert result.stderr.strip().splitlines()[-1] == (
-        f"crm-cosim: error: {scenario}: connections[0]: cannot connect 'a.string_out' (a "
-        "String or Binary) to 'b.real_in' (a number): a number connects to a number, a "
-        "String to a String")
+        f"crm-cosim: error: {scenario}: connections[0]: cannot connect 'a.string_out' "
+        "(string) to 'b.real_in' (number): a number connects to a number, a string to a "
+        "string, a binary to a binary")
+
+
+def test_validate_refuses_a_string_into_a_binary_as_run_does(tmp_path: Path) -> None:
+    fmu = build_types_fmu(tmp_path, "3.0")
+    scenario = tmp_path / "binary.toml"
+    scenario.write_text(f'''
+name = "binary"
+step_size = 0.1
+connections = [["a.string_out", "b.binary_in"]]
+
+[[plants]]
+name = "a"
+fmu = "{fmu.name}"
+
+[[plants]]
+name = "b"
+fmu = "{fmu.name}"
+
+[[phases]]
+name = "run"
+duration = 1.0
+''')
+    line = (f"crm-cosim: error: {scenario}: connections[0]: cannot connect 'a.string_out' "
+            "(string) to 'b.binary_in' (binary): a number connects to a number, a string to a "
+            "string, a binary to a binary")
+    for command in ("validate", "run"):
+        result = cli(command, scenario, cwd=tmp_path)
+        no_traceback(result.stdout, result.stderr)
+        assert result.returncode == 2, (command, result.stderr)
+        assert result.stderr.strip().splitlines()[-1] == line, command
