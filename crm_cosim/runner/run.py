@@ -128,6 +128,8 @@ class _Run:
         self.tests: dict[str, dict[str, Any]] = {}
         self.controllers: dict[str, Any] = {}
         self.plant_io: dict[str, tuple[list[str], list[str]]] = {}
+        #: per plant, its floating-point inputs (what an excitation drives by default)
+        self.excitable: dict[str, set[str]] = {}
         self.plots = False
         self.progress: ProgressBars | None = None
         self.t = 0.0
@@ -207,6 +209,7 @@ def _run_scenario(scenario: Scenario, log_path: str | Path | None, record: bool,
                 print(f"crm-cosim: warning: {notice}", file=sys.stderr)
         run.plant_io = {plant.name: (list(plant.input_names), list(plant.output_names))
                         for plant in plants}
+        run.excitable = {plant.name: _float_inputs(plant) for plant in plants}
         orchestrator = Orchestrator(plants, scenario.step_size,
                                     connections=[tuple(c) for c in scenario.connections],
                                     observers=observers)
@@ -333,6 +336,19 @@ def mpc_columns(run: _Run) -> dict[str, dict[str, np.ndarray]]:
     return out
 
 
+def _float_inputs(plant: Any) -> set[str]:
+    """The names of ``plant``'s floating-point inputs: what an excitation drives when a
+    phase names none (an Integer, Boolean or Enumeration input keeps its start value)."""
+    fields = plant.info().fields("inputs")
+    names, start = list(plant.input_names), 0
+    floats = set()
+    for variable in fields:
+        if variable.number == "float":
+            floats.update(names[start:start + variable.size])
+        start += variable.size
+    return floats
+
+
 def _connected_inputs(scenario: Scenario, plant_io: dict[str, tuple[list[str], list[str]]]
                       ) -> set[str]:
     """``plant.input`` of every numeric input a connection drives (not excited by
@@ -353,7 +369,8 @@ def _phase_controller(run: _Run, phase: PhaseSpec, index: int) -> Any:
         signal_ = build_signal(phase.excitation, scenario.seeds.excitation)
         driven = _connected_inputs(scenario, run.plant_io)
         inputs = phase.inputs or [f"{p}.{u}" for p, (ins, _) in run.plant_io.items()
-                                  for u in ins if f"{p}.{u}" not in driven]
+                                  for u in ins if f"{p}.{u}" not in driven
+                                  and u in run.excitable.get(p, ins)]
         return excitation.SignalController(inputs, [signal_] * len(inputs))
     if not phase.controllers:
         return None  # a free phase: the inputs keep their values

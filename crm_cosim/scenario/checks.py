@@ -428,8 +428,13 @@ def check_plant_variables(scenario: Scenario) -> dict[str, PlantFileInfo]:
             raise _fail(scenario, f"connections[{index}]", problem)
         if kind == "number":
             driven.add(end)
+    def is_float(plant: str, column: str) -> bool:  # what an excitation drives by default
+        types = info[plant].types
+        return not types or types.get(column.split("[")[0]) in ("Real", "Float64", "Float32")
+
     free_inputs = [(p, column) for p, (ins, _) in io_names.items()
-                   for column in range(len(ins)) if (p, column) not in driven]
+                   for column in range(len(ins))
+                   if (p, column) not in driven and is_float(p, ins[column])]
     model_keys = {"model": "model", **{n: f"models.{n}" for n in scenario.models}}
     for name, spec in scenario.all_models.items():
         owners = {resolve(feature, f"{model_keys[name]}.features", 1)[0]
@@ -444,6 +449,8 @@ def check_plant_variables(scenario: Scenario) -> dict[str, PlantFileInfo]:
             resolve(variable, f"phases[{index}].inputs", 0)
         if phase.excitation is not None and not phase.inputs and not free_inputs:
             raise _fail(scenario, f"phases[{index}].excitation",
-                        "no plant input to excite (the plants have no inputs that a connection "
-                        "does not drive): leave 'excitation' out for a free-running phase")
+                        "no plant input to excite (the plants have no floating-point inputs "
+                        "that a connection does not drive; name integer or Boolean ones in "
+                        "the phase's 'inputs'): leave 'excitation' out for a free-running "
+                        "phase")
     return info

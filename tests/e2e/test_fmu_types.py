@@ -132,3 +132,34 @@ duration = 1.0
         no_traceback(result.stdout, result.stderr)
         assert result.returncode == 2, (command, result.stderr)
         assert result.stderr.strip().splitlines()[-1] == line, command
+
+
+def test_an_excitation_drives_the_floating_point_inputs_only(tmp_path: Path) -> None:
+    fmu = build_types_fmu(tmp_path, "2.0")
+    scenario = tmp_path / "excite.toml"
+    scenario.write_text(f'''
+name = "excite"
+step_size = 0.01
+
+[[plants]]
+name = "p"
+fmu = "{fmu.name}"
+kind = "me"
+
+[[phases]]
+name = "train"
+duration = 1.0
+excitation = {{ type = "sine", amplitude = 2.0, omega = 7.0 }}
+''')
+    log = tmp_path / "excite.mcap"
+    result = cli("run", scenario, "--output", log, cwd=tmp_path)
+    no_traceback(result.stdout, result.stderr)
+    assert result.returncode == 0, result.stderr
+    with open(log, "rb") as stream:
+        inputs = [json.loads(m.data)["inputs"] for _, _, m in
+                  make_reader(stream).iter_messages(topics=["/plant/p"])]
+    assert {i["enum_in"] for i in inputs} == {1}  # the start value, a legal Colour
+    assert {i["integer_in"] for i in inputs} == {0}
+    assert {i["boolean_in"] for i in inputs} == {False}
+    assert len({i["real_in"] for i in inputs}) > 50
+    assert len({i["real_discrete_in"] for i in inputs}) > 50
