@@ -146,6 +146,9 @@ class CheckedFMU:
         except (TypeError, ValueError):
             raise FMUError(f"{label}: {key!r} is a {variable.type} variable; {value!r} is "
                            f"not a valid {variable.type} value") from None
+        problem = fmi.value_problem(variable, converted, self.fmi_version.startswith("3"))
+        if problem:
+            raise FMUError(f"{label}: {key!r}: {problem}")
         return setter, variable.valueReference, converted
 
     def input_starts(self) -> list[float]:

@@ -318,6 +318,51 @@ def _exact_int(value: Any) -> int:
     return number
 
 
+#: the values of each FMI integer type (Integer and FMI 2's Enumeration are 32 bits, FMI
+#: 3's Enumeration is an Int64)
+_INTEGER_RANGES = {
+    **{f"{u}Int{bits}": ((0, 2 ** bits - 1) if u else (-(2 ** (bits - 1)), 2 ** (bits - 1) - 1))
+       for u in ("", "U") for bits in (8, 16, 32, 64)},
+    "Integer": (-(2 ** 31), 2 ** 31 - 1),
+}
+_FLOAT32_MAX = 3.4028234663852886e38
+
+
+def value_problem(variable: Any, value: Any, fmi3: bool) -> str | None:
+    """Why ``value`` (converted, as :func:`start_value_setter` gives it; a list for an
+    array) is out of ``variable``'s range, or ``None``: its type's range (an Int8 holds
+    -128 … 127, a Float32 at most about 3.4e38) and the ``min``/``max`` of its model
+    description."""
+    kind = variable.type
+    limits = _INTEGER_RANGES.get("Int64" if kind == "Enumeration" and fmi3 else
+                                 "Integer" if kind == "Enumeration" else kind)
+    for item in value if isinstance(value, list) else [value]:
+        if limits is not None and not limits[0] <= item <= limits[1]:
+            return f"{item!r} is outside the {kind} range {limits[0]} … {limits[1]}"
+        if kind == "Float32" and abs(item) > _FLOAT32_MAX:
+            return f"{item!r} is outside the Float32 range (±{_FLOAT32_MAX:.8g})"
+        if isinstance(item, bool | str | bytes):
+            continue
+        items = getattr(getattr(variable, "declaredType", None), "items", None) or []
+        legal = {int(i.value) for i in items if i.value is not None}
+        if kind == "Enumeration" and legal and item not in legal:
+            return (f"{item!r} is not one of its enumeration's values "
+                    f"({', '.join(f'{i.value} {i.name}' for i in items)})")
+        low, high = (_bound(getattr(variable, name, None)) for name in ("min", "max"))
+        if (low is not None and item < low) or (high is not None and item > high):
+            return (f"{item!r} is outside its model description's range "
+                    f"[{'-inf' if low is None else f'{low:g}'}, "
+                    f"{'inf' if high is None else f'{high:g}'}]")
+    return None
+
+
+def _bound(text: Any) -> float | None:
+    try:
+        return None if text is None else float(text)
+    except (TypeError, ValueError):
+        return None
+
+
 def start_value_setter(kind: str, value: Any, fmi3: bool = False) -> tuple[str, Any]:
     """The FMPy setter name and the converted value for a parameter or start value of FMI
     type ``kind`` (a list, flat or nested, for an array: a list of converted values);

@@ -375,12 +375,17 @@ def check_plant_variables(scenario: Scenario) -> dict[str, PlantFileInfo]:
                                 f"{', '.join(sorted(settable))})")
                 kind = found.types[name]
                 value = getattr(plant, field)[name]
+                fmi3 = str(found.fmi_version).startswith("3")
                 try:
-                    start_value_setter(kind, value, str(found.fmi_version).startswith("3"))
+                    _, converted = start_value_setter(kind, value, fmi3)
                 except (TypeError, ValueError):
                     raise _fail(scenario, f"plants[{index}].{field}.{name}",
                                 f"expected {'an' if kind[0] in 'AEIOU' else 'a'} {kind} value, "
                                 f"got {value!r}") from None
+                problem = fmi.value_problem(described[name], converted, fmi3) \
+                    if described is not None else None
+                if problem:
+                    raise _fail(scenario, f"plants[{index}].{field}.{name}", problem)
         if plant.images is not None:
             topic = plant.image_topic
             if topic in image_topics:

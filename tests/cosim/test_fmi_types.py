@@ -287,3 +287,18 @@ def test_the_inputs_say_what_the_fmu_got(types_fmus, isolation, tmp_path):
     assert message["inputs"] == {"int8_in": 127, "uint16_in": 0, "bool_in": False,
                                  "f64_in": 2.5}
     assert [message["outputs"][n.replace("_in", "_out")] for n in names] == [127, 0, False, 2.5]
+
+
+@pytest.mark.parametrize(("parameters", "line"), [
+    ({"int8_in": 300}, "'int8_in': 300 is outside the Int8 range -128 … 127"),
+    ({"uint64_in": 2**64}, "'uint64_in': 18446744073709551616 is outside the UInt64 range 0 … "
+                           "18446744073709551615"),
+    ({"f32_in": 1e300}, "'f32_in': 1e+300 is outside the Float32 range (±3.4028235e+38)"),
+    ({"enum_in": 0}, "'enum_in': 0 is not one of its enumeration's values (1 red, 2 green, "
+                     "3 blue)"),
+])
+def test_a_parameter_outside_its_range_is_refused_not_wrapped(types_fmus, parameters, line):
+    with pytest.raises(FMUError) as refused:
+        open_fmu_plant(types_fmus["3.0"], parameters=parameters)
+    assert refused.value.one_line() == f"FMU types3.fmu: {line}"
+    open_fmu_plant(types_fmus["3.0"], parameters={"uint64_in": 2**64 - 1, "enum_in": 3})
