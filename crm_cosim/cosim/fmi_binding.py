@@ -361,6 +361,19 @@ class FMIBinding:
     def _derivatives_call(self) -> Any:
         raise NotImplementedError
 
+    def enter_configuration_mode(self, t: float) -> None:
+        """Enter configuration mode (FMI 3: where structural parameters are set)."""
+        raise FMUError(f"plant {self.name!r}: FMI {self.description.fmiVersion} has no "
+                       "structural parameters")
+
+    def exit_configuration_mode(self, t: float) -> None:
+        """Leave configuration mode."""
+
+    def state_counts(self, t: float) -> tuple[int, int]:
+        """The numbers of continuous states and event indicators (Model Exchange)."""
+        md = self.description
+        return int(md.numberOfContinuousStates), int(md.numberOfEventIndicators)
+
     def enter_event_mode(self, t: float) -> None:
         """Enter event mode at ``t``."""
         self.guard("enterEventMode", t, self.fmu.enterEventMode)

@@ -251,6 +251,22 @@ class FMI3Binding(FMIBinding):
     def _free_instance(self, fmu: Any) -> None:
         fmu.fmi3FreeInstance(fmu.component)
 
+    def enter_configuration_mode(self, t: float) -> None:
+        """``fmi3EnterConfigurationMode``."""
+        self.guard("fmi3EnterConfigurationMode", t, self.fmu.enterConfigurationMode)
+
+    def exit_configuration_mode(self, t: float) -> None:
+        """``fmi3ExitConfigurationMode``."""
+        self.guard("fmi3ExitConfigurationMode", t, self.fmu.exitConfigurationMode)
+
+    def state_counts(self, t: float) -> tuple[int, int]:
+        """The FMU's own counts (its structural parameters may have changed them): the
+        model description's are those of the parameters' start values."""
+        return (int(self.guard("fmi3GetNumberOfContinuousStates", t,
+                               self.fmu.getNumberOfContinuousStates)),
+                int(self.guard("fmi3GetNumberOfEventIndicators", t,
+                               self.fmu.getNumberOfEventIndicators)))
+
     def _derivatives_call(self) -> Any:
         return self.fmu.getContinuousStateDerivatives
 

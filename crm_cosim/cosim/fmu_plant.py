@@ -110,6 +110,7 @@ class FMUPlant(Plant):
         self.description = checked.description
         self.required_step = checked.required_step
         self._start_values = checked.start_values
+        self.model_description_variables = checked.variables
         self.binding = checked.binding_class(self.path, self.model_description,
                                              self.settings.kind, self.name)
         cls = checked.binding_class
@@ -173,8 +174,17 @@ class FMUPlant(Plant):
         binding = self.binding
         binding.load(str(self._unzip_dir), t_start)
         binding.bind(self._input_layout, self._output_layout)
+        structural = {key: value for key, value in self._start_values.items()
+                      if self.model_description_variables[key].causality
+                      == "structuralParameter"}
+        if structural:  # FMI 3: set in configuration mode, before everything else
+            binding.enter_configuration_mode(t_start)
+            for key, (setter, reference, value) in structural.items():
+                binding.set_start_value(key, setter, reference, value, t_start)
+            binding.exit_configuration_mode(t_start)
         for key, (setter, reference, value) in self._start_values.items():
-            binding.set_start_value(key, setter, reference, value, t_start)
+            if key not in structural:
+                binding.set_start_value(key, setter, reference, value, t_start)
         if self._n_in:  # every input, discrete ones too: allowed before initialisation
             binding.write_all(self._input_layout, t_start)
         self._write_texts(t_start)
@@ -313,11 +323,11 @@ class ModelExchangePlant(FMUPlant):
     system: ContinuousStates
 
     def _start(self, t_start: float) -> None:
-        md = self.model_description
         binding = self.binding
-        self.system = ContinuousStates(self.name, md.numberOfContinuousStates,
-                                       md.numberOfEventIndicators, binding.continuous_calls(),
-                                       binding.guard, binding.last_message)
+        n_states, n_indicators = binding.state_counts(t_start)
+        self.system = ContinuousStates(self.name, n_states, n_indicators,
+                                       binding.continuous_calls(), binding.guard,
+                                       binding.last_message)
         self.system.time = t_start
         self._next_event = math.inf
         self._event_iteration(t_start, initial=True)

@@ -302,3 +302,28 @@ def test_a_parameter_outside_its_range_is_refused_not_wrapped(types_fmus, parame
         open_fmu_plant(types_fmus["3.0"], parameters=parameters)
     assert refused.value.one_line() == f"FMU types3.fmu: {line}"
     open_fmu_plant(types_fmus["3.0"], parameters={"uint64_in": 2**64 - 1, "enum_in": 3})
+
+
+@pytest.mark.parametrize("isolation", ["none", "process"])
+@pytest.mark.parametrize("kind", ["cs", "me"])
+def test_a_structural_parameter_sizes_the_arrays_in_configuration_mode(types_fmus, kind,
+                                                                       isolation):
+    # the test FMU refuses n outside configuration mode, as FMI 3 requires
+    plant = open_fmu_plant(types_fmus["3.0"], kind=kind, isolation=isolation,
+                           inputs=["array_in"], outputs=["array_out"], parameters={"n": 5})
+    assert plant.input_names == tuple(f"array_in[{i}]" for i in range(1, 6))
+    plant.initialize(0.0)
+    try:
+        assert plant.inputs.tolist() == [1.0, 2.0, 3.0, 0.0, 0.0]  # the start, then zeros
+        plant.inputs[:] = [1.0, 2.0, 3.0, 4.0, 5.0]
+        plant.step(0.0, STEP)
+        assert plant.outputs.tolist() == [2.0, 4.0, 6.0, 8.0, 10.0]
+    finally:
+        plant.terminate()
+    with pytest.raises(PlantError, match=r"fmi3ExitConfigurationMode returned error .*n must "
+                                         r"be between 1 and 40"):
+        bad = open_fmu_plant(types_fmus["3.0"], parameters={"n": 41})
+        try:
+            bad.initialize(0.0)
+        finally:
+            bad.terminate()

@@ -38,7 +38,7 @@ static const Var VARS[] = {
     {113, T_ENUM, C_OUTPUT, 1, 1, 0, 13, 1}, {114, T_REAL, C_OUTPUT, 0, 3, 0, 14, 2},
     {115, T_STRING, C_OUTPUT, 1, 1, 0, 0, 0}, {116, T_BINARY, C_OUTPUT, 1, 1, 0, 0, 0},
     {120, T_REAL, C_OUTPUT, 0, 1, 0, 0, 1}, {121, T_REAL, C_LOCAL, 0, 1, 0, 1, 1},
-    {130, T_STRING, C_PARAMETER, 0, 1, 0, 0, 0},
+    {130, T_STRING, C_PARAMETER, 0, 1, 0, 0, 0}, {131, T_U64, C_STRUCTURAL, 0, 1, N_AT, 0, 0},
 };
 #define N_VARS ((int)(sizeof VARS / sizeof VARS[0]))
 
@@ -123,6 +123,24 @@ EXPORT fmi3Status fmi3ExitInitializationMode(fmi3Instance c) {
     return fmi3OK;
 }
 
+EXPORT fmi3Status fmi3EnterConfigurationMode(fmi3Instance c) {
+    Model *m = &((Instance *)c)->m;
+    if (m->mode != MODE_INSTANTIATED) return fmi3Error;
+    m->mode = MODE_CONFIG;
+    return fmi3OK;
+}
+
+EXPORT fmi3Status fmi3ExitConfigurationMode(fmi3Instance c) {
+    Model *m = &((Instance *)c)->m;
+    if (m->mode != MODE_CONFIG) return fmi3Error;
+    if (m->values[N_AT] < 1 || m->values[N_AT] > 40) { /* the arrays stay below N_AT */
+        strcpy(m->message, "n must be between 1 and 40");
+        return fail(c, "fmi3ExitConfigurationMode");
+    }
+    m->mode = MODE_INSTANTIATED;
+    return fmi3OK;
+}
+
 EXPORT fmi3Status fmi3EnterEventMode(fmi3Instance c) {
     ((Instance *)c)->m.mode = MODE_EVENT;
     return fmi3OK;
@@ -151,11 +169,12 @@ EXPORT fmi3Status fmi3Reset(fmi3Instance c) {
         for (i = 0; i < n; i++) {                                                       \
             const Var *var = find_var(vr[i]);                                           \
             if (!may_set(m, var, TYPE)) return fail(c, "fmi3Set" #NAME);                \
-            if (j + (size_t)var->size > nv) {                                           \
+            if (j + (size_t)size_of(m, var) > nv) {                                     \
                 strcpy(m->message, "too few values");                                   \
                 return fail(c, "fmi3Set" #NAME);                                        \
             }                                                                           \
-            for (k = 0; k < var->size; k++) m->values[var->offset + k] = (double)v[j++]; \
+            for (k = 0; k < size_of(m, var); k++)                                       \
+                m->values[var->offset + k] = (double)v[j++];                            \
         }                                                                               \
         if (j != nv) {                                                                  \
             strcpy(m->message, "too many values");                                      \
@@ -171,11 +190,11 @@ EXPORT fmi3Status fmi3Reset(fmi3Instance c) {
         for (i = 0; i < n; i++) {                                                       \
             const Var *var = find_var(vr[i]);                                           \
             if (!may_get(m, var, TYPE)) return fail(c, "fmi3Get" #NAME);                \
-            if (j + (size_t)var->size > nv) {                                           \
+            if (j + (size_t)size_of(m, var) > nv) {                                     \
                 strcpy(m->message, "too few values");                                   \
                 return fail(c, "fmi3Get" #NAME);                                        \
             }                                                                           \
-            for (k = 0; k < var->size; k++) v[j++] = (CTYPE)value_of(m, var, k);        \
+            for (k = 0; k < size_of(m, var); k++) v[j++] = (CTYPE)value_of(m, var, k);  \
         }                                                                               \
         return fmi3OK;                                                                  \
     }
@@ -364,8 +383,6 @@ EXPORT fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance c, size_t *n) {
 #define NOT_PROVIDED(name) EXPORT int name(void) { return (int)fmi3Error; }
 NOT_PROVIDED(fmi3InstantiateScheduledExecution)
 NOT_PROVIDED(fmi3ActivateModelPartition)
-NOT_PROVIDED(fmi3EnterConfigurationMode)
-NOT_PROVIDED(fmi3ExitConfigurationMode)
 NOT_PROVIDED(fmi3EnterStepMode)
 NOT_PROVIDED(fmi3EvaluateDiscreteStates)
 NOT_PROVIDED(fmi3SerializedFMUStateSize)

@@ -27,8 +27,9 @@
     <UInt64 name="uint64_in" valueReference="11" causality="input" variability="discrete" start="0"/>
     <Boolean name="bool_in" valueReference="12" causality="input" variability="discrete" start="false"/>
     <Enumeration name="enum_in" valueReference="13" declaredType="Colour" causality="input" variability="discrete" start="1"/>
+    <UInt64 name="n" valueReference="131" causality="structuralParameter" variability="fixed" start="3" description="the size of array_in and array_out"/>
     <Float64 name="array_in" valueReference="14" causality="input" variability="continuous" start="1 2 3">
-      <Dimension start="3"/>
+      <Dimension valueReference="131"/>
     </Float64>
     <String name="string_in" valueReference="15" causality="input" variability="discrete">
       <Start value=""/>
@@ -50,7 +51,7 @@
     <Boolean name="bool_out" valueReference="112" causality="output" variability="discrete"/>
     <Enumeration name="enum_out" valueReference="113" declaredType="Colour" causality="output" variability="discrete"/>
     <Float64 name="array_out" valueReference="114" causality="output" variability="continuous" description="twice array_in">
-      <Dimension start="3"/>
+      <Dimension valueReference="131"/>
     </Float64>
     <String name="string_out" valueReference="115" causality="output" variability="discrete" description="the label"/>
     <Binary name="binary_out" valueReference="116" causality="output" variability="discrete" description="binary_in"/>

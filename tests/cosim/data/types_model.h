@@ -19,8 +19,15 @@
 
 enum { T_REAL, T_F32, T_I8, T_U8, T_I16, T_U16, T_I32, T_U32, T_I64, T_U64, T_BOOL,
        T_ENUM, T_STRING, T_BINARY };
-enum { C_INPUT, C_OUTPUT, C_PARAMETER, C_LOCAL };
-enum { MODE_INSTANTIATED, MODE_INIT, MODE_EVENT, MODE_CONTINUOUS, MODE_STEP };
+enum { C_INPUT, C_OUTPUT, C_PARAMETER, C_LOCAL, C_STRUCTURAL };
+enum { MODE_INSTANTIATED, MODE_INIT, MODE_EVENT, MODE_CONTINUOUS, MODE_STEP, MODE_CONFIG };
+
+/* FMI 3: the structural parameter n (its value is kept at values[N_AT]) sizes the arrays
+ * array_in/array_out (value references ARRAY_IN, ARRAY_OUT); it may be set in
+ * configuration mode only */
+#define N_AT 60
+#define ARRAY_IN 14
+#define ARRAY_OUT 114
 
 typedef struct {
     unsigned vr;
@@ -54,6 +61,7 @@ static double *real_input(Model *m); /* the input that drives x */
 static void model_defaults(Model *m, const Var *vars, int n_vars) {
     int i, k;
     memset(m, 0, sizeof *m);
+    m->values[N_AT] = 3.0;
     for (i = 0; i < n_vars; i++)
         if (vars[i].causality == C_INPUT && vars[i].type == T_REAL && vars[i].size > 1)
             for (k = 0; k < vars[i].size; k++) m->values[vars[i].offset + k] = k + 1.0;
@@ -72,6 +80,14 @@ static int may_set(Model *m, const Var *v, int type) {
     if (!type_matches(v->type, type)) {
         snprintf(m->message, MAX_TEXT, "variable %u is of another type", v->vr);
         return 0;
+    }
+    if (v->causality == C_STRUCTURAL) {
+        if (m->mode != MODE_CONFIG) {
+            snprintf(m->message, MAX_TEXT, "structural parameter %u can only be set in "
+                     "configuration mode", v->vr);
+            return 0;
+        }
+        return 1;
     }
     if (v->causality != C_INPUT && v->causality != C_PARAMETER) {
         snprintf(m->message, MAX_TEXT, "variable %u cannot be set", v->vr);
@@ -96,6 +112,12 @@ static int may_get(Model *m, const Var *v, int type) {
         return 0;
     }
     return 1;
+}
+
+/* the number of values of variable v (the arrays: n) */
+static int size_of(const Model *m, const Var *v) {
+    if (v->vr == ARRAY_IN || v->vr == ARRAY_OUT) return (int)m->values[N_AT];
+    return v->size;
 }
 
 /* value k of variable v (an output computed from its input) */
