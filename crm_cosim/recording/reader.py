@@ -35,7 +35,7 @@ _RECORD_HEADER = struct.Struct("<BQ")
 class PlantSeries:
     """Every communication step of one plant: ``t`` (T,), ``inputs`` (T, n_u),
     ``outputs`` (T, n_y), with the variable names in column order; ``texts`` the values of
-    its String variables (``str``) and Binary ones (base64 digits) by name, one per step."""
+    its String variables (``str``) and Binary ones (``bytes``) by name, one per step."""
 
     name: str
     input_names: tuple[str, ...]
@@ -331,8 +331,12 @@ def read_log(path: str | Path) -> RunLog:
             declared = json.loads(channel.metadata.get("fields", "{}"))
             for which in ("inputs", "outputs"):
                 for text_name, number, _ in declared.get(which, []):
-                    if number in ("string", "binary"):
+                    if number == "string":
                         texts[text_name] = [m[which].get(text_name) for m in messages]
+                    elif number == "binary":  # logged as base64 digits
+                        texts[text_name] = [None if m[which].get(text_name) is None else
+                                            base64.b64decode(m[which][text_name])
+                                            for m in messages]
         plants[name] = PlantSeries(name, inputs, outputs, t, U, Y, texts)
 
     crm_state = None

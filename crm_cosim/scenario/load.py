@@ -290,7 +290,12 @@ def load_scenario(path: str | Path, overrides: Sequence[str] = (),
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ScenarioError(f"{file}: scenario file not found") from None
-    except (OSError, UnicodeDecodeError) as error:
+    except UnicodeDecodeError:
+        what = "an FMU" if path.suffix.lower() == ".fmu" else "a binary file"
+        raise ScenarioError(f"{file}: not a scenario file (a TOML text) but {what}; a "
+                            "scenario names its FMUs under [[plants]] (crm-cosim fmu info "
+                            "shows an FMU's variables)") from None
+    except OSError as error:
         raise ScenarioError(f"{file}: cannot read scenario file: {error}") from None
     try:
         data = tomllib.loads(text)

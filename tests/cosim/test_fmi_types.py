@@ -216,6 +216,7 @@ def test_the_log_records_each_type_as_itself(types_fmus, tmp_path):
     assert outputs["string_out"] == "none" and outputs["binary_out"] == ""  # base64
     series = read_log(log).plants["types"]
     assert series.texts["string_out"] == ["none"] * len(messages)
+    assert series.texts["binary_out"] == [b""] * len(messages)
     assert series.output("array_out[3]").tolist() == [6.0] * len(messages)
     assert series.output("bool_out").tolist() == [1.0] * len(messages)
 

@@ -163,3 +163,13 @@ excitation = {{ type = "sine", amplitude = 2.0, omega = 7.0 }}
     assert {i["boolean_in"] for i in inputs} == {False}
     assert len({i["real_in"] for i in inputs}) > 50
     assert len({i["real_discrete_in"] for i in inputs}) > 50
+
+
+def test_an_fmu_given_as_the_scenario_is_one_line(tmp_path: Path) -> None:
+    fmu = build_types_fmu(tmp_path, "2.0")
+    result = cli("run", fmu, cwd=tmp_path)
+    no_traceback(result.stdout, result.stderr)
+    assert result.returncode == 2
+    assert result.stderr.strip() == (
+        f"crm-cosim: error: {fmu}: not a scenario file (a TOML text) but an FMU; a scenario "
+        "names its FMUs under [[plants]] (crm-cosim fmu info shows an FMU's variables)")
