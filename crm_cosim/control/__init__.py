@@ -31,6 +31,8 @@ _LAZY = {
     "TargetEvent": "crm_cosim.control.targets",
     "TargetSettings": "crm_cosim.control.targets",
     "TourTarget": "crm_cosim.control.targets",
+    "SteadyStateVerdict": "crm_cosim.control.steady_state",
+    "admissible_steady_state": "crm_cosim.control.steady_state",
     "TriggeredTarget": "crm_cosim.control.targets",
     "make_target": "crm_cosim.control.targets",
 }
