@@ -5,6 +5,12 @@ cluster, lets the target advance (hopping, flipper trigger), encodes the measure
 the model (the feedback state is the measured output decomposed into cluster
 coefficients, not a model-integrated state), solves the MPC and returns the input.  Each
 sample is published as a ``/mpc`` record; fallbacks and target switches are events.
+
+Before control starts, a point or cluster target gets its feasibility verdict from the model
+alone (`crm_cosim.control.steady_state`): the nearest steady state an input within the bounds
+holds (a cluster: inside its cell).  It is the controller's ``verdict`` and ``verdict_line``,
+and an event at ``start``; with ``hold = "admissible"`` the target is that steady state and its
+steady input the MPC's input reference.
 """
 
 from __future__ import annotations
@@ -17,7 +23,8 @@ import numpy as np
 from crm_cosim.control.clusters import ClusterMap
 from crm_cosim.control.mpc import ClusterMPC, MPCResult
 from crm_cosim.control.settings import MPCSettings
-from crm_cosim.control.targets import TargetError, TargetSettings
+from crm_cosim.control.steady_state import SteadyStateVerdict, admissible_steady_state
+from crm_cosim.control.targets import FixedTarget, TargetError, TargetSettings
 from crm_cosim.errors import ControllerError
 from crm_cosim.model.base import is_cluster_model
 from crm_cosim.model.dynamics import ControlModel
@@ -59,6 +66,13 @@ class MPCController:
             resolved into (a target the model cannot serve raises
             [`TargetError`][crm_cosim.control.targets.TargetError]).
         period: the controller's period, the MPC's ``period``.
+        verdict: the target's
+            [`SteadyStateVerdict`][crm_cosim.control.steady_state.SteadyStateVerdict] (``None``
+            for the targets that visit several clusters, and for a model whose steady states
+            cannot be computed).
+        verdict_line: the verdict and what the controller does with it, in one line
+            (``None`` when there is no verdict to tell).
+        hold: the target's ``hold`` mode (``"requested"`` for the kinds without one).
     """
 
     def __init__(self, model: ControlModel, target: TargetSettings, *,
@@ -93,9 +107,47 @@ class MPCController:
                 f"{self.mpc.n_inputs} inputs")
         self.period = self.mpc.period
         self.topic = topic
+        self.hold = str(getattr(target, "hold", "requested"))
+        self.verdict: SteadyStateVerdict | None = None
+        self.verdict_line: str | None = None
+        self._judge_target()
         self._context: RunContext | _NoContext = _NoContext()
         self.last_result: MPCResult | None = None
         self.fallbacks = 0
+
+    def _judge_target(self) -> None:
+        """The feasibility verdict of a fixed target (point, cluster, feature goal) and, with
+        ``hold = "admissible"`` and an admissible state, the target held there."""
+        target = self.target
+        if not isinstance(target, FixedTarget):
+            return  # tours and triggered targets: not judged yet
+        subject = "point target" if target.cluster is None else f"cluster {target.cluster}"
+        what = "the point" if target.cluster is None else "its centroid"
+        try:
+            verdict = admissible_steady_state(self.model, target.requested, self.mpc.u_min,
+                                              self.mpc.u_max, cluster=target.cluster)
+        except ControllerError as error:
+            self.verdict_line = (f"{subject}: no feasibility verdict ({error.one_line()}); "
+                                 f"the controller tracks {what} as requested")
+            return
+        self.verdict = verdict
+        if not verdict.feasible:
+            then = f"the controller tracks {what} as requested"
+        elif self.hold == "admissible":
+            then = 'the controller holds it (hold = "admissible")'
+        else:
+            then = f'the controller tracks {what} as requested (hold = "requested")'
+        if verdict.feasible:
+            target.admit(verdict.state, verdict.input, hold=self.hold == "admissible")
+        self.verdict_line = f"{verdict.message}; {then}"
+
+    def verdict_record(self) -> dict[str, Any] | None:
+        """The verdict as the summary and the event carry it: its record, the ``line`` and
+        the ``hold`` mode (``None`` without a verdict line)."""
+        if self.verdict_line is None:
+            return None
+        record = {} if self.verdict is None else self.verdict.to_record()
+        return {**record, "line": self.verdict_line, "hold": self.hold}
 
     def config(self) -> dict[str, Any]:
         """JSON-friendly description: MPC settings, target, names."""
@@ -120,6 +172,11 @@ class MPCController:
             f"n_p={settings['n_p']}, n_c={settings['n_c']}, {settings['solver']}, {how}",
             **{key: settings[key] for key in ("formulation", "n_p", "n_c", "solver",
                                               "qp_solver", "jit", "jit_active")})
+        verdict = self.verdict_record()
+        if verdict is not None:
+            level = "info" if verdict.get("feasible") else "warning"
+            self._context.emit_event(level, verdict["line"], kind="target_verdict",
+                                     verdict=verdict)
 
     def __call__(self, t: float, y: np.ndarray) -> np.ndarray:
         x = np.asarray(y, dtype=float).reshape(self.mpc.n_features)
@@ -147,7 +204,7 @@ class MPCController:
             z = np.asarray(self.model.encode(x), dtype=float).reshape(-1)
         else:  # the MPC falls back (invalid_state) instead of the encoder raising
             z = np.full(self.mpc.n_state, np.nan)
-        result = self.mpc.solve(z, reference)
+        result = self.mpc.solve(z, reference, u_ref=self.target.input_reference())
         self.last_result = result
         # the first predicted step on its own (a flat list: a viewer's message path indexes
         # one level, /mpc.predicted_next[0], where predicted[1][0] would need two)

@@ -19,15 +19,19 @@ of a [`PolynomialDynamics`][crm_cosim.model.dynamics.PolynomialDynamics] (the CR
   map for a discrete model;
 * cost (as the authors' / Kaiser et al.'s objective)::
 
-      J = Σ_{k=1..n_p} ‖x_{j+k} − T_k‖²_Q + Σ_{k=0..n_p-1} (‖u_k‖²_{R_u} + ‖u_k − u_{k-1}‖²_{R_Δu})
+      J = Σ_{k=1..n_p} ‖x_{j+k} − T_k‖²_Q
+          + Σ_{k=0..n_p-1} (‖u_k − u_ref‖²_{R_u} + ‖u_k − u_{k-1}‖²_{R_Δu})
 
   with ``x = C z + d`` the features in original units (the model's affine read-out),
-  ``T_k`` the target trajectory and ``u_{-1}`` the input applied before this solve;
+  ``T_k`` the target trajectory, ``u_{-1}`` the input applied before this solve and
+  ``u_ref`` the input reference (zero unless given: the steady input of an admissible
+  target, see `crm_cosim.control.steady_state`);
   with ``feature_scaling="minmax"`` the tracking error is measured in min–max-normalised
   features, as the authors' MATLAB objective does: each feature's error is divided by its
   range (max − min) over the model's training data, i.e. the weight on the original units
   is ``S⁻¹ Q S⁻¹`` with ``S = diag(range)`` (`feature_weight`);
-* parameters (current latent state, target trajectory, previous input) are NLP parameters,
+* parameters (current latent state, target trajectory, input reference, previous input) are
+  NLP parameters,
   so the solver is built once and every solve is warm-started from the previous plan
   shifted by one sample;
 * the prediction runs in the exact reduced coordinates the library and the read-out depend on (see
@@ -288,7 +292,7 @@ def _int_or_zero(value: Any) -> int:
 
 
 class _StageCost:
-    """One sample's term of the objective: ``‖C z + d − T_k‖²_Q + ‖u‖²_{R_u} +
+    """One sample's term of the objective: ``‖C z + d − T_k‖²_Q + ‖u − u_ref‖²_{R_u} +
     ‖u − u_before‖²_{R_Δu}`` (features in original units; ``Q`` already scaled)."""
 
     def __init__(self, C: ca.DM, d: ca.DM, Q: ca.DM, R_u: ca.DM, R_du: ca.DM) -> None:
@@ -297,10 +301,12 @@ class _StageCost:
     def features(self, z: ca.SX) -> ca.SX:
         return ca.mtimes(self.C, z) + self.d
 
-    def __call__(self, z: ca.SX, u: ca.SX, u_before: ca.SX, target: ca.SX) -> ca.SX:
+    def __call__(self, z: ca.SX, u: ca.SX, u_before: ca.SX, target: ca.SX,
+                 u_ref: ca.SX) -> ca.SX:
         e = self.features(z) - target
         du = u - u_before
-        return ca.bilin(self.Q, e, e) + ca.bilin(self.R_u, u, u) \
+        eu = u - u_ref
+        return ca.bilin(self.Q, e, e) + ca.bilin(self.R_u, eu, eu) \
             + ca.bilin(self.R_du, du, du)
 
 
@@ -482,6 +488,7 @@ class ClusterMPC:
         U = ca.SX.sym("U", n_u, n_c)
         z0 = ca.SX.sym("y0", self.n_reduced)
         T = ca.SX.sym("T", n_f, n_p)
+        u_ref = ca.SX.sym("u_ref", n_u)
         u_prev = ca.SX.sym("u_prev", n_u)
 
         z, previous = z0, u_prev
@@ -492,9 +499,9 @@ class ClusterMPC:
             z = step(z, uk)
             features.append(stage.features(z))
             states.append(ca.vertcat(z, uk))
-            cost += stage(z, uk, previous, T[:, k])
+            cost += stage(z, uk, previous, T[:, k], u_ref)
             previous = uk
-        p = ca.vertcat(z0, ca.vec(T), u_prev)
+        p = ca.vertcat(z0, ca.vec(T), u_ref, u_prev)
         w = ca.vec(U)
         self._rollout = ca.Function("rollout", [w, p], [ca.horzcat(*features), cost])
         # the rolled-out states (n_s, n_p + 1): the multiple-shooting cold start
@@ -536,13 +543,15 @@ class ClusterMPC:
         n_s, n_f = n_y + n_u, self.n_features
         s_k, u_k = ca.SX.sym("s", n_s), ca.SX.sym("u", n_u)
         s_next, target = ca.SX.sym("s_next", n_s), ca.SX.sym("T", n_f)
+        reference = ca.SX.sym("u_ref", n_u)
         one_stage = ca.Function(
-            "stage", [s_k, u_k, s_next, target],
+            "stage", [s_k, u_k, s_next, target, reference],
             [ca.vertcat(step(s_k[:n_y], u_k), u_k) - s_next,
-             stage(s_next[:n_y], u_k, s_k[n_y:], target)])
+             stage(s_next[:n_y], u_k, s_k[n_y:], target, reference)])
 
         p = ca.MX.sym("p", n_parameters)
         z0, u_prev = p[:n_y], p[n_parameters - n_u:]
+        u_ref = p[n_parameters - 2 * n_u: n_parameters - n_u]
         T = ca.reshape(p[n_y: n_y + n_f * n_p], n_f, n_p)
         x = ca.MX.sym("x", n_c * (n_u + n_s) + (n_p - n_c) * n_s)
         moving = ca.reshape(x[: n_c * (n_u + n_s)], n_u + n_s, n_c)
@@ -550,7 +559,7 @@ class ClusterMPC:
                        ca.reshape(x[n_c * (n_u + n_s):], n_s, n_p - n_c))  # s_1 … s_{n_p}
         S_before = ca.horzcat(ca.vertcat(z0, u_prev), S[:, : n_p - 1])   # s_0 … s_{n_p-1}
         U = ca.horzcat(moving[:n_u, :], S_before[n_y:, n_c:])            # u_0 … u_{n_p-1}
-        gaps, costs = one_stage.map(n_p)(S_before, U, S, T)
+        gaps, costs = one_stage.map(n_p)(S_before, U, S, T, ca.repmat(u_ref, 1, n_p))
 
         block = n_u + n_s
         u_index = [np.arange(k * block, k * block + n_u) for k in range(n_c)]
@@ -696,38 +705,59 @@ class ClusterMPC:
         index = np.minimum(np.arange(self.n_p), self.n_c - 1)
         return moves[index]
 
-    def _parameters(self, z0: np.ndarray, T: np.ndarray, u_prev: np.ndarray) -> np.ndarray:
+    def _parameters(self, z0: np.ndarray, T: np.ndarray, u_prev: np.ndarray,
+                    u_ref: np.ndarray) -> np.ndarray:
         # ca.vec(T) with T (n_f, n_p) is column-major, i.e. numpy (n_p, n_f) in C order.
-        return np.concatenate([self.reduced_basis @ z0, T.ravel(), u_prev])
+        return np.concatenate([self.reduced_basis @ z0, T.ravel(), u_ref, u_prev])
+
+    def input_reference(self, u_ref: Sequence[float] | np.ndarray | None) -> np.ndarray:
+        """The input reference ``R_u`` weighs the deviation from: ``u_ref`` as
+        (n_inputs,), zero for ``None``; a
+        [`ControllerError`][crm_cosim.errors.ControllerError] for a wrong size or a
+        non-finite entry."""
+        if u_ref is None:
+            return np.zeros(self.n_inputs)
+        u_ref = np.asarray(u_ref, dtype=float).reshape(-1)
+        if u_ref.shape != (self.n_inputs,) or not np.all(np.isfinite(u_ref)):
+            raise ControllerError(
+                f"ClusterMPC: u_ref must be {self.n_inputs} finite number(s), got {u_ref}")
+        return u_ref
 
     def predict(self, z0: np.ndarray, moves: np.ndarray, target: np.ndarray | None = None,
-                u_prev: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+                u_prev: np.ndarray | None = None,
+                u_ref: np.ndarray | None = None) -> tuple[np.ndarray, float]:
         """Predicted features (n_p+1, n_features) and cost of the moves (n_c, n_inputs)."""
         z0 = self._latent(z0)
         T = self.target_trajectory(
             np.zeros(self.n_features) if target is None else target)
         u_prev = self.u_prev if u_prev is None else np.asarray(u_prev, float)
         moves = np.asarray(moves, dtype=float).reshape(self.n_c, self.n_inputs)
-        X, cost = self._rollout(moves.ravel(), self._parameters(z0, T, u_prev))
+        X, cost = self._rollout(moves.ravel(), self._parameters(
+            z0, T, u_prev, self.input_reference(u_ref)))
         return np.asarray(X).T, float(cost)
 
     def solve(self, z0: np.ndarray, target: np.ndarray,
-              u_prev: np.ndarray | None = None) -> MPCResult:
+              u_prev: np.ndarray | None = None,
+              u_ref: np.ndarray | None = None) -> MPCResult:
         """One MPC step from latent state ``z0`` towards ``target``; updates the warm start.
 
         ``target`` is a feature point (n_features,) or a trajectory (n_p, n_features).
         ``u_prev`` defaults to the input this MPC applied last (or
-        [`reset`][crm_cosim.control.mpc.ClusterMPC.reset]'s value). Never raises on a solver
-        failure: see the module docstring for the fallback.
+        [`reset`][crm_cosim.control.mpc.ClusterMPC.reset]'s value). ``u_ref`` (n_inputs,)
+        is the input reference ``R_u`` weighs the deviation from (default zero: ``R_u``
+        weighs the input itself); an admissible target's steady input
+        ([`SteadyStateVerdict`][crm_cosim.control.steady_state.SteadyStateVerdict]). Never
+        raises on a solver failure: see the module docstring for the fallback.
         """
         z0 = self._latent(z0)
         T = self.target_trajectory(target)
+        u_ref = self.input_reference(u_ref)
         u_prev = self.u_prev if u_prev is None else np.clip(
             np.asarray(u_prev, float).reshape(self.n_inputs), self.u_min, self.u_max)
         if not (np.all(np.isfinite(z0)) and np.all(np.isfinite(T))):
-            return self._fallback(z0, T, u_prev, "invalid_state", 0, 0.0)
+            return self._fallback(z0, T, u_prev, "invalid_state", 0, 0.0, u_ref)
 
-        p = self._parameters(z0, T, u_prev)
+        p = self._parameters(z0, T, u_prev, u_ref)
         args = self._solver_arguments(p, u_prev)
         max_time = self.settings.max_time
         start = time.perf_counter()
@@ -741,7 +771,7 @@ class ClusterMPC:
                 or (success and elapsed > max_time)):
             success, status = False, "time_cap_exceeded"
         if not success:
-            return self._fallback(z0, T, u_prev, status, outcome.iterations, elapsed)
+            return self._fallback(z0, T, u_prev, status, outcome.iterations, elapsed, u_ref)
         moves = np.clip(outcome.moves, self.u_min, self.u_max)
         self._lam_x, self._lam_g = outcome.lam_x, outcome.lam_g
         planned = self._held(moves)
@@ -884,7 +914,7 @@ class ClusterMPC:
                               x[self._u_index], lam_x)
 
     def _fallback(self, z0: np.ndarray, T: np.ndarray, u_prev: np.ndarray, status: str,
-                  iterations: int, elapsed: float) -> MPCResult:
+                  iterations: int, elapsed: float, u_ref: np.ndarray) -> MPCResult:
         """Shifted previous plan while it lasts, else the previous input; clipped."""
         plan = self._plan
         if plan is not None and plan.offset + 1 < self.n_p:
@@ -902,7 +932,7 @@ class ClusterMPC:
         if np.all(np.isfinite(z0)):
             X, cost = self._rollout(
                 planned[: self.n_c].ravel(),
-                self._parameters(z0, np.nan_to_num(T), u_prev))
+                self._parameters(z0, np.nan_to_num(T), u_prev, u_ref))
             predicted, cost = np.asarray(X).T, float(cost)
         else:
             predicted = np.full((self.n_p + 1, self.n_features), np.nan)

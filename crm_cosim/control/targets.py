@@ -99,6 +99,11 @@ class BoundTarget:
         """The feature point to steer to now, or ``None`` for zero input."""
         raise NotImplementedError
 
+    def input_reference(self) -> np.ndarray | None:
+        """The input the MPC's ``R_u`` weighs the deviation from now (``None``: zero, the
+        input itself is weighed)."""
+        return None
+
     def describe(self) -> dict[str, Any]:
         """JSON-friendly description of the current target (``kind`` is the settings'
         class name), as each ``/mpc`` record carries it."""
@@ -108,18 +113,26 @@ class BoundTarget:
 
 
 class FixedTarget(BoundTarget):
-    """One feature point for the whole phase: a point, or a cluster's centroid.
+    """One feature point for the whole phase: a point, or a cluster's centroid, as
+    requested; or the admissible steady state that replaces it when
+    [`admit`][crm_cosim.control.targets.FixedTarget.admit] is told to hold it.
 
     Args:
         settings: the settings it is bound from.
-        point: the feature point steered to.
+        point: the feature point requested (a cluster target: its centroid).
         cluster: the cluster whose centroid it is (``None`` for a point).
         **details: further JSON-friendly facts for
             [`describe`][crm_cosim.control.targets.BoundTarget.describe] (a feature goal's
             feature column and goal).
 
     Attributes:
-        point: the feature point steered to.
+        point: the feature point steered to (the requested one unless held elsewhere).
+        requested: the feature point requested.
+        admissible: the model's admissible steady state nearest to the requested point
+            (``None``: not known, or none).
+        admissible_input: the input that holds it (``None`` likewise).
+        steady_input: the MPC's input reference: ``admissible_input`` when the target
+            holds the admissible state, else ``None``.
         cluster: the cluster whose centroid it is (``None`` for a point).
         details: the further facts given.
     """
@@ -128,14 +141,40 @@ class FixedTarget(BoundTarget):
                  **details: Any) -> None:
         super().__init__(settings)
         self.point, self.cluster, self.details = point, cluster, details
+        self.requested = point
+        self.admissible: np.ndarray | None = None
+        self.admissible_input: np.ndarray | None = None
+        self.steady_input: np.ndarray | None = None
+
+    def admit(self, state: np.ndarray, steady_input: np.ndarray, hold: bool) -> None:
+        """Know the admissible steady state nearest to the requested point (described with
+        every record, so the summary measures the distance to it) and, with ``hold``,
+        steer to it with its steady input as the input reference (``hold = "admissible"``).
+
+        Args:
+            state: (n_features,) the admissible steady state.
+            steady_input: (n_inputs,) the input that holds it.
+            hold: steer to ``state`` instead of the requested point.
+        """
+        self.admissible = np.asarray(state, dtype=float).copy()
+        self.admissible_input = np.asarray(steady_input, dtype=float).copy()
+        if hold:
+            self.point, self.steady_input = self.admissible, self.admissible_input
 
     def reference(self) -> np.ndarray:
         return self.point
+
+    def input_reference(self) -> np.ndarray | None:
+        return self.steady_input
 
     def describe(self) -> dict[str, Any]:
         described = super().describe()
         if self.cluster is not None:
             described["cluster"] = int(self.cluster)
+        if self.admissible is not None:
+            described["requested"] = [float(v) for v in self.requested]
+            described["admissible"] = [float(v) for v in self.admissible]
+            described["admissible_input"] = [float(v) for v in self.admissible_input]
         return {**described, **self.details}
 
 
@@ -281,6 +320,16 @@ class TriggeredTarget(BoundTarget):
 
 
 # --- settings: one class per kind ----------------------------------------------------------
+#: What a point or cluster target steers to (``hold``).
+HoldMode = Literal["requested", "admissible"]
+#: ``hold``'s description, the same for points and clusters.
+HOLD_DESCRIPTION = (
+    'What the MPC tracks: "requested" the point (a cluster: its centroid) as given; '
+    '"admissible" the nearest steady state of the model that an input within u_min..u_max '
+    "holds (a cluster: inside its cell), with that steady input as the reference R_u weighs "
+    "the deviation from (the requested point when the model has none). Either way the "
+    "feasibility verdict is printed and logged before control starts.")
+
 class TargetSettings(Settings):
     """Base of the targets' settings: a ``kind`` (the scenario's ``kind = "..."``) and
     [`bind`][crm_cosim.control.targets.TargetSettings.bind], the one way from settings to the
@@ -322,6 +371,7 @@ class PointTarget(TargetSettings):
     kind: Literal["point"] = Field(description='Selects this target: "point".')
     point: list[float] = Field(min_length=1, description=(
         "The point, one value per feature (a fixed point, or any point off the attractor)."))
+    hold: HoldMode = Field("requested", description=HOLD_DESCRIPTION)
 
     @field_validator("point")
     @classmethod
@@ -347,6 +397,7 @@ class ClusterTarget(TargetSettings):
     kind: Literal["cluster"] = Field(description='Selects this target: "cluster".')
     cluster: Annotated[int, Field(ge=0)] = Field(description=(
         "The cluster index k (0-based, the model's numbering)."))
+    hold: HoldMode = Field("requested", description=HOLD_DESCRIPTION)
 
     def resolve_cluster(self, clusters: ClusterMap | None) -> int:
         """The model's cluster this target names."""

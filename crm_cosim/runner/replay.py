@@ -169,6 +169,8 @@ def replay_summary(replay: Replay) -> RunSummary:
         for key in ("formulation", "compiled"):
             if key in solver:
                 figures.setdefault("solver", {})[key] = solver[key]
+        if isinstance(logged.get("verdict"), dict):  # computed before control, not streamed
+            figures["verdict"] = logged["verdict"]
     if "wall_time" in metrics:
         summary.wall_time = metrics["wall_time"]
     if isinstance(metrics.get("ended_by"), dict):  # a plant that ended the live run

@@ -304,6 +304,9 @@ def _conclude(scenario: Scenario, info: dict[str, PlantFileInfo], run: _Run,
         if name in summary.controllers:
             summary.controllers[name].setdefault("solver", {}).update(
                 formulation=settings["formulation"], compiled=settings["jit_active"])
+            verdict = controller.inner.verdict_record()
+            if verdict is not None:  # the target's feasibility verdict, before control
+                summary.controllers[name]["verdict"] = verdict
     if error is not None:
         summary.error = error_line(error)
     t_end = float(getattr(orchestrator, "time", 0.0) or 0.0)
@@ -376,9 +379,24 @@ def _phase_controller(run: _Run, phase: PhaseSpec, index: int) -> Any:
             if run.progress is not None:
                 run.progress.message(f"{'':>12} controller {name!r} ready in "
                                      f"{time.perf_counter() - built:.2f} s")
+            _print_verdict(run, name, inner)
             run.controllers[name] = RecordingController(inner)
         controllers.append(run.controllers[name])
     return controllers[0] if len(controllers) == 1 else ControllerGroup(controllers)
+
+
+def _print_verdict(run: _Run, name: str, controller: Any) -> None:
+    """The target's feasibility verdict, one line on stderr before control starts (unless
+    quiet; the controller logs it as an event when it starts)."""
+    line = getattr(controller, "verdict_line", None)
+    if not line or run.quiet:
+        return
+    who = "" if name == "controller" else f"controller {name!r}: "
+    text = f"crm-cosim: {who}{line}"
+    if run.progress is not None:
+        run.progress.message(text)
+    else:
+        print(text, file=sys.stderr)
 
 
 def _fit(run: _Run, name: str) -> None:

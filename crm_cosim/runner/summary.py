@@ -148,10 +148,12 @@ def _lobe_feature(target: Any, features: Sequence[str]) -> int | None:
     return None
 
 
-def reference_trajectory(t: np.ndarray, mpc: dict[str, np.ndarray], n_features: int
-                         ) -> np.ndarray:
+def reference_trajectory(t: np.ndarray, mpc: dict[str, np.ndarray], n_features: int,
+                         key: str = "point") -> np.ndarray:
     """The target point in force at each time ``t`` (held between solves; NaN when the
-    controller was inactive or before its first solve)."""
+    controller was inactive or before its first solve); ``key`` names another point of the
+    records' target description: ``"requested"`` (the point or centroid as requested),
+    ``"admissible"`` (the model's nearest admissible steady state)."""
     reference = np.full((len(t), n_features), np.nan)
     if not mpc or "t" not in mpc or "target" not in mpc:
         return reference
@@ -161,7 +163,7 @@ def reference_trajectory(t: np.ndarray, mpc: dict[str, np.ndarray], n_features: 
         active = mpc.get("active")
         if active is not None and not bool(active[i]):
             continue
-        point = target.get("point") if isinstance(target, dict) else None
+        point = target.get(key) if isinstance(target, dict) else None
         if point is not None and len(point) == n_features:
             points[i] = np.asarray([np.nan if v is None else v for v in point], dtype=float)
     index = np.searchsorted(times, t + 1e-12, side="right") - 1
@@ -198,6 +200,7 @@ def control_summary(t: np.ndarray, X: np.ndarray, U: np.ndarray, mpc: dict[str, 
         # for targets that can be approached but not held (issue 4: off-attractor point)
         recent = active & (t >= t[active][-1] - 2.0 - 1e-9)
         figures["mean_distance_last_2s"] = float(distance[recent].mean())
+        figures.update(_distances_to(t, X, mpc, active))
     else:
         figures.update(J=math.nan, time_to_target=math.inf, time_to_stay=math.inf,
                        final_distance=math.nan, mean_distance_last_2s=math.nan)
@@ -222,6 +225,24 @@ def control_summary(t: np.ndarray, X: np.ndarray, U: np.ndarray, mpc: dict[str, 
             figures["start_cluster"] = int(labels[0])
             figures["start_state"] = [float(v) for v in X[0]]
     return figures
+
+
+def _distances_to(t: np.ndarray, X: np.ndarray, mpc: dict[str, np.ndarray],
+                  active: np.ndarray) -> dict[str, float]:
+    """The final and the last 2 s mean distance to the requested target and to the
+    admissible one, when the records name them (a target with a feasibility verdict):
+    ``final_distance_requested``, ``mean_distance_last_2s_admissible``, ..."""
+    out = {}
+    for key in ("requested", "admissible"):
+        point = reference_trajectory(t, mpc, X.shape[1], key)
+        known = active & np.all(np.isfinite(point), axis=1)
+        if not known.any():
+            continue
+        distance = control_metrics.distance_to(X, point)
+        recent = known & (t >= t[known][-1] - 2.0 - 1e-9)
+        out[f"final_distance_{key}"] = float(distance[known][-1])
+        out[f"mean_distance_last_2s_{key}"] = float(distance[recent].mean())
+    return out
 
 
 def _describe_target(target: Any) -> str:
@@ -408,6 +429,9 @@ def format_summary(summary: RunSummary, include_wall_time: bool = True) -> str:
             rows.append((label, "log cut in this phase", "summarised up to t = "
                          f"{_fmt(control['cut_at'], unit)}"))
         rows.append((label, "target", str(control.get("target", "—"))))
+        verdict = control.get("verdict")
+        if isinstance(verdict, dict) and verdict.get("line"):
+            rows.append((label, "feasibility verdict", str(verdict["line"])))
         rows.append((label, "time to target", _fmt(control.get("time_to_target"), unit)))
         if "time_to_stay" in control:
             radius = float(control.get("reach_radius", 1.0))
@@ -419,6 +443,13 @@ def format_summary(summary: RunSummary, include_wall_time: bool = True) -> str:
         if "mean_distance_last_2s" in control:
             rows.append((label, f"mean distance, last 2{unit}",
                          _fmt(control.get("mean_distance_last_2s"))))
+        if "final_distance_admissible" in control:
+            rows.append((label, "final distance: requested / admissible",
+                         f"{_fmt(control.get('final_distance_requested'))} / "
+                         f"{_fmt(control.get('final_distance_admissible'))}"))
+            rows.append((label, f"mean distance, last 2{unit}: requested / admissible",
+                         f"{_fmt(control.get('mean_distance_last_2s_requested'))} / "
+                         f"{_fmt(control.get('mean_distance_last_2s_admissible'))}"))
         rows.append((label, "Kaiser's J", _fmt(control.get("J"))))
         rows.append((label, "effort Σu²", _fmt(control.get("effort"))))
         if "lobe_switches" in control:

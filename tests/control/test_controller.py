@@ -97,10 +97,13 @@ def test_max_iter_zero_falls_back_every_sample(lorenz_model, test_end_state):
     controller = MPCController(lorenz_model, PointTarget(ref.FIXED_POINT),
                                solver_options={"max_iter": 0})  # the setting is >= 1
     _, _, U, context = numpy_closed_loop(controller, test_end_state, 0.1)
-    assert [level for level, _, _ in context.events] == ["info"] + ["warning"] * 10
-    # the first says how the MPC solves
+    assert [level for level, _, _ in context.events] == ["info"] * 2 + ["warning"] * 10
+    # the first says how the MPC solves, the second the target's feasibility verdict
     assert context.events[0][1] == ("MPC on /mpc: single shooting, n_p=10, n_c=10, sqp, "
                                     "CasADi virtual machine")
+    assert context.events[1][1].startswith("point target: nearest admissible steady state 0 "
+                                           "away")
+    assert context.events[1][2]["kind"] == "target_verdict"
     assert np.all(U == 0.0)  # previous input (zero at the start), never a crash
 
 
@@ -147,7 +150,7 @@ def test_non_finite_measurement_falls_back(crm):
     u = controller(0.0, np.array([np.nan, 1.0, 2.0]))
     assert u.tolist() == [0.0]
     assert context.records[0][1]["status"] == "invalid_state"
-    assert [level for level, _, _ in context.events] == ["info", "warning"]
+    assert [level for level, _, _ in context.events] == ["info", "info", "warning"]
 
 
 def test_inactive_and_active_records_have_the_same_keys(crm, crm_analysis):

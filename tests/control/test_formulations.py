@@ -90,7 +90,7 @@ def test_multiple_shooting_cold_start_is_the_rollout_of_the_held_input(test_end_
     mpc.reset(u_prev=[3.0])
     args = mpc._solver_arguments(
         mpc._parameters(test_end_state, mpc.target_trajectory(ref.FIXED_POINT),
-                        np.array([3.0])), np.array([3.0]))
+                        np.array([3.0]), np.zeros(1)), np.array([3.0]))
     predicted, _ = mpc.predict(test_end_state, np.full((6, 1), 3.0), u_prev=np.array([3.0]))
     states = args["x0"][mpc._s_index]
     np.testing.assert_allclose(states[:, :3] @ mpc.reduced_basis, predicted[1:], rtol=1e-12)
