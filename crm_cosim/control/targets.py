@@ -371,7 +371,7 @@ class PointTarget(TargetSettings):
     kind: Literal["point"] = Field(description='Selects this target: "point".')
     point: list[float] = Field(min_length=1, description=(
         "The point, one value per feature (a fixed point, or any point off the attractor)."))
-    hold: HoldMode = Field("requested", description=HOLD_DESCRIPTION)
+    hold: HoldMode = Field("admissible", description=HOLD_DESCRIPTION)
 
     @field_validator("point")
     @classmethod
@@ -397,7 +397,7 @@ class ClusterTarget(TargetSettings):
     kind: Literal["cluster"] = Field(description='Selects this target: "cluster".')
     cluster: Annotated[int, Field(ge=0)] = Field(description=(
         "The cluster index k (0-based, the model's numbering)."))
-    hold: HoldMode = Field("requested", description=HOLD_DESCRIPTION)
+    hold: HoldMode = Field("admissible", description=HOLD_DESCRIPTION)
 
     def resolve_cluster(self, clusters: ClusterMap | None) -> int:
         """The model's cluster this target names."""

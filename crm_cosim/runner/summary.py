@@ -443,13 +443,12 @@ def format_summary(summary: RunSummary, include_wall_time: bool = True) -> str:
         if "mean_distance_last_2s" in control:
             rows.append((label, f"mean distance, last 2{unit}",
                          _fmt(control.get("mean_distance_last_2s"))))
-        if "final_distance_admissible" in control:
-            rows.append((label, "final distance: requested / admissible",
-                         f"{_fmt(control.get('final_distance_requested'))} / "
-                         f"{_fmt(control.get('final_distance_admissible'))}"))
-            rows.append((label, f"mean distance, last 2{unit}: requested / admissible",
-                         f"{_fmt(control.get('mean_distance_last_2s_requested'))} / "
-                         f"{_fmt(control.get('mean_distance_last_2s_admissible'))}"))
+        for which in ("requested", "admissible"):  # a target with a feasibility verdict
+            if f"final_distance_{which}" in control:
+                rows.append((label, f"distance to {which}",
+                             f"final {_fmt(control.get(f'final_distance_{which}'))}, mean "
+                             f"last 2{unit} "
+                             f"{_fmt(control.get(f'mean_distance_last_2s_{which}'))}"))
         rows.append((label, "Kaiser's J", _fmt(control.get("J"))))
         rows.append((label, "effort Σu²", _fmt(control.get("effort"))))
         if "lobe_switches" in control:

@@ -128,8 +128,11 @@ def test_controller_from_settings_and_scenario_tables(crm, crm_analysis):
     assert controller.mpc.settings is settings  # taken as it is, never rewritten
     assert controller.mpc.n_p == 8 and controller.mpc.n_c == 4
     assert len(controller.target.sequence) == 4
-    point = MPCController(crm, make_target("point", point=[1.0, 2.0, 3.0]))
+    point = MPCController(crm, make_target("point", point=[1.0, 2.0, 3.0], hold="requested"))
     assert point.target.reference().tolist() == [1.0, 2.0, 3.0]
+    held = MPCController(crm, make_target("point", point=[1.0, 2.0, 3.0]))  # "admissible"
+    assert held.target.requested.tolist() == [1.0, 2.0, 3.0]
+    assert held.target.reference().tolist() == held.verdict.state.tolist()
     with pytest.raises(ControllerError, match="^ClusterMPC: horizon: unknown setting$"):
         MPCController(crm, PointTarget([0.0, 0.0, 0.0]), horizon=3)
     with pytest.raises(ControllerError, match="^ClusterMPC: n_p: Input should be greater than "

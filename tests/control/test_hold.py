@@ -67,7 +67,9 @@ def test_input_reference_is_checked():
 
 # ------------------------------------------------------------ the controller's verdict
 def test_hold_is_a_target_key_with_two_values():
-    assert PointTarget([1.0, 2.0, 3.0]).hold == "requested"
+    assert PointTarget([1.0, 2.0, 3.0]).hold == "admissible"  # the default
+    assert ClusterTarget(3).hold == "admissible"
+    assert PointTarget([1.0, 2.0, 3.0], hold="requested").hold == "requested"
     assert ClusterTarget(3, hold="admissible").hold == "admissible"
     assert make_target("cluster", cluster=3, hold="admissible").hold == "admissible"
     with pytest.raises(ValidationError):
@@ -75,7 +77,7 @@ def test_hold_is_a_target_key_with_two_values():
 
 
 def test_requested_point_gets_its_verdict_and_is_tracked_as_given(lorenz):
-    controller = MPCController(lorenz, PointTarget(ref.OFF_ATTRACTOR_POINT))
+    controller = MPCController(lorenz, PointTarget(ref.OFF_ATTRACTOR_POINT, hold="requested"))
     verdict = controller.verdict
     assert verdict is not None and verdict.feasible
     assert verdict.distance == pytest.approx(5.045, abs=1e-3)
@@ -97,7 +99,7 @@ def test_requested_point_gets_its_verdict_and_is_tracked_as_given(lorenz):
 
 
 def test_admissible_point_is_held_in_closed_loop(lorenz):
-    controller = MPCController(lorenz, PointTarget(ref.OFF_ATTRACTOR_POINT, hold="admissible"),
+    controller = MPCController(lorenz, PointTarget(ref.OFF_ATTRACTOR_POINT),  # the default
                                n_p=10, period=0.01, R_u=1e-4, R_du=1e-4)
     x_s, u_s = controller.verdict.state, controller.verdict.input
     np.testing.assert_array_equal(controller.target.reference(), x_s)
@@ -156,8 +158,10 @@ def test_summary_measures_both_distances():
                                        "away at (3, 4), u = (0); the controller holds it"}}})
     text = format_summary(summary)
     assert "feasibility verdict" in text and "point target: nearest admissible" in text
-    row = next(line for line in text.splitlines() if "final distance: requested" in line)
-    assert row.split()[-3:] == ["5", "/", "0"]
+    row = next(line for line in text.splitlines() if "distance to requested" in line)
+    assert row.split()[-7:] == ["final", "5,", "mean", "last", "2", "s", "5"]
+    row = next(line for line in text.splitlines() if "distance to admissible" in line)
+    assert row.split()[-7:] == ["final", "0,", "mean", "last", "2", "s", "0"]
     # records without the verdict's points: no such figures
     plain = {"t": t, "target": [{"kind": "PointTarget", "point": [0.0, 0.0]}] * len(t)}
     assert "final_distance_requested" not in control_summary(t, X, np.zeros(len(t)), plain)

@@ -32,9 +32,15 @@ def test_point_cluster_and_feature_goal_targets(fitted) -> None:
     model, _ = fitted
     point = controller_for("{kind = 'point', point = [1.0, 2.0, 3.0]}", fitted)
     assert isinstance(point.settings, targets.PointTarget)
-    assert point.point.tolist() == [1.0, 2.0, 3.0]
+    assert point.settings.hold == "admissible"  # the default: the nearest holdable state
+    assert point.requested.tolist() == [1.0, 2.0, 3.0]
+    assert point.point.tolist() == point.admissible.tolist() != [1.0, 2.0, 3.0]
+    as_given = controller_for("{kind = 'point', point = [1.0, 2.0, 3.0], hold = 'requested'}",
+                              fitted)
+    assert as_given.point.tolist() == [1.0, 2.0, 3.0] and as_given.input_reference() is None
     cluster = controller_for("{kind = 'cluster', cluster = 4}", fitted)
     assert type(cluster.settings) is targets.ClusterTarget and cluster.cluster == 4
+    assert cluster.requested.tolist() == model.centroids_[4].tolist()
     highest = controller_for("{kind = 'feature_goal', feature = 'z', goal = 'highest'}", fitted)
     assert highest.cluster == int(np.argmax(model.centroids_[:, 2]))
     lowest = controller_for("{kind = 'feature_goal', feature = 'x', goal = 'lowest'}", fitted)
