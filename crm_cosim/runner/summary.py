@@ -249,17 +249,26 @@ def _describe_target(target: Any) -> str:
     if not isinstance(target, dict):
         return str(target)
     kind = str(target.get("kind", "target")).replace("Target", "").lower() or "target"
+    held = ""  # an admissible steady state tracked instead of the requested point
+    requested = target.get("requested")
+    if target.get("admissible") is not None and target.get("point") == target["admissible"] \
+            and _point_text(target["admissible"]) != _point_text(requested or []):
+        held = f", held at {_point_text(target['admissible'])}"
     if "cluster" in target and target["cluster"] is not None:
         text = f"{kind} → cluster {target['cluster']}"
         if target.get("sequence"):
             text += f" (tour {'-'.join(str(c) for c in target['sequence'])})"
         if target.get("flipper_cluster") is not None:
             text += f" via flipper {target['flipper_cluster']}"
-        return text
-    point = target.get("point")
+        return text + held
+    point = target.get("requested") or target.get("point")
     if point:
-        return f"{kind} ({', '.join(f'{v:.3g}' for v in point if v is not None)})"
+        return f"{kind} {_point_text(point)}{held}"
     return kind
+
+
+def _point_text(point: Sequence[Any]) -> str:
+    return f"({', '.join(f'{v:.3g}' for v in point if v is not None)})"
 
 
 def solver_summary(mpc: dict[str, np.ndarray]) -> dict[str, Any]:

@@ -158,6 +158,7 @@ def test_summary_measures_both_distances():
                                        "away at (3, 4), u = (0); the controller holds it"}}})
     text = format_summary(summary)
     assert "feasibility verdict" in text and "point target: nearest admissible" in text
+    assert "point (0, 0), held at (3, 4)" in text
     row = next(line for line in text.splitlines() if "distance to requested" in line)
     assert row.split()[-7:] == ["final", "5,", "mean", "last", "2", "s", "5"]
     row = next(line for line in text.splitlines() if "distance to admissible" in line)

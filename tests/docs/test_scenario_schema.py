@@ -48,7 +48,8 @@ def test_the_docs_key_table_has_a_row_per_key():
     rows = scenario_keys.key_rows(schema.scenario_json_schema())
     paths = {path.strip("`") for path, *_ in rows}
     for key in ("step_size", "plants[].fmu", "plants[].images.topic", "phases[].excitation.period",
-                "model.poly_order", "controller.target.reach_distance", "seeds.random_state"):
+                "model.poly_order", "controller.target.reach_distance", "seeds.random_state",
+                "controller.target.hold"):
         assert key in paths
     assert "source" not in paths  # set by the loader, not a key of a file
     assert all(description for *_, description in rows)
