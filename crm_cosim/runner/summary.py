@@ -217,6 +217,8 @@ def control_summary(t: np.ndarray, X: np.ndarray, U: np.ndarray, mpc: dict[str, 
     figures["effort"] = control_metrics.input_effort(U)
     if lobe_feature is not None:
         figures["lobe_switches"] = control_metrics.lobe_switches(X, feature=lobe_feature)
+    if labels is not None and n_clusters and active.any() and targets is not None:
+        figures.update(_residence_after_entry(labels, targets, active))
     if labels is not None and n_clusters:
         dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
         residence = control_metrics.residence_times(labels, n_clusters, dt)
@@ -243,6 +245,22 @@ def _distances_to(t: np.ndarray, X: np.ndarray, mpc: dict[str, np.ndarray],
         out[f"final_distance_{key}"] = float(distance[known][-1])
         out[f"mean_distance_last_2s_{key}"] = float(distance[recent].mean())
     return out
+
+
+def _residence_after_entry(labels: np.ndarray, targets: Sequence[Any],
+                           active: np.ndarray) -> dict[str, Any]:
+    """For a target of one cluster throughout (not a tour): that cluster
+    (``target_cluster``) and the fraction of the active samples from the first one in it on
+    that are in it (``residence_after_entry``, 0 when it is never entered), the paper's
+    measure of cluster control."""
+    clusters = {tg.get("cluster") for tg in targets if isinstance(tg, dict)}
+    if len(clusters) != 1 or None in clusters:
+        return {}
+    cluster = clusters.pop()
+    inside = np.asarray(labels, dtype=int)[active] == int(cluster)
+    entered = int(np.argmax(inside)) if inside.any() else None
+    return {"target_cluster": int(cluster),
+            "residence_after_entry": 0.0 if entered is None else float(inside[entered:].mean())}
 
 
 def _describe_target(target: Any) -> str:
@@ -462,6 +480,9 @@ def format_summary(summary: RunSummary, include_wall_time: bool = True) -> str:
         rows.append((label, "effort Σu²", _fmt(control.get("effort"))))
         if "lobe_switches" in control:
             rows.append((label, "lobe switches", _fmt(control["lobe_switches"])))
+        if control.get("residence_after_entry") is not None:
+            rows.append((label, f"residence in cluster {control.get('target_cluster')} "
+                         "after entry", _fmt(control["residence_after_entry"], digits=3)))
         if control.get("residence") is not None:
             rows.append((label, "residence (fraction per cluster)",
                          " ".join(f"{v:.2f}" for v in control["residence"])))
@@ -475,6 +496,9 @@ def format_summary(summary: RunSummary, include_wall_time: bool = True) -> str:
             if "lobe_switches" in unforced:
                 rows.append((label, "unforced: lobe switches",
                              _fmt(unforced["lobe_switches"])))
+            if unforced.get("residence_after_entry") is not None:
+                rows.append((label, "unforced: residence after entry",
+                             _fmt(unforced["residence_after_entry"], digits=3)))
             if unforced.get("residence") is not None:
                 rows.append((label, "unforced: residence (fraction per cluster)",
                              " ".join(f"{v:.2f}" for v in unforced["residence"])))

@@ -166,3 +166,23 @@ def test_summary_measures_both_distances():
     # records without the verdict's points: no such figures
     plain = {"t": t, "target": [{"kind": "PointTarget", "point": [0.0, 0.0]}] * len(t)}
     assert "final_distance_requested" not in control_summary(t, X, np.zeros(len(t)), plain)
+
+
+def test_summary_measures_residence_after_first_entry():
+    t = np.arange(10) * 0.1
+    X = np.zeros((10, 2))
+    labels = np.array([0, 0, 2, 2, 1, 2, 2, 2, 1, 2])  # enters 2 at sample 2: 6 of 8 after
+    cluster_target = {"kind": "ClusterTarget", "point": [0.0, 0.0], "cluster": 2}
+    mpc = {"t": t, "target": [cluster_target] * 10, "cluster": labels}
+    figures = control_summary(t, X, np.zeros(10), mpc, labels=labels, n_clusters=3)
+    assert figures["target_cluster"] == 2
+    assert figures["residence_after_entry"] == pytest.approx(6 / 8)
+    never = control_summary(t, X, np.zeros(10), {**mpc, "cluster": np.zeros(10)},
+                            labels=np.zeros(10, int), n_clusters=3)
+    assert never["residence_after_entry"] == 0.0
+    # a tour has no single target cluster: no such figure
+    tour = [{**cluster_target, "cluster": 1 + (i > 4)} for i in range(10)]
+    assert "residence_after_entry" not in control_summary(
+        t, X, np.zeros(10), {**mpc, "target": tour}, labels=labels, n_clusters=3)
+    text = format_summary(RunSummary("s", "completed", controllers={"controller": figures}))
+    assert "residence in cluster 2 after entry" in text
