@@ -247,3 +247,42 @@ def test_verdict_is_frozen():
         verdict.feasible = False  # type: ignore[misc]
     record = verdict.to_record()
     assert json.loads(json.dumps(record)) == record
+
+
+def test_the_baselines_get_verdicts_too():
+    from crm_cosim.model.baselines import DMDc, SINDYc
+    from crm_cosim.model.regression import STLSQ
+
+    data = ref.lorenz_reference_data()
+    sindy = SINDYc(optimizer=STLSQ(threshold=0.1)).fit(data.X_train, data.U_train,
+                                                       data.t_train)
+    distance, state = true_nearest(ref.OFF_ATTRACTOR_POINT, 50.0)
+    verdict = admissible_steady_state(sindy, ref.OFF_ATTRACTOR_POINT, -50.0, 50.0)
+    assert verdict.distance == pytest.approx(distance, abs=MODEL_TOLERANCE)
+    np.testing.assert_allclose(verdict.state, state, atol=2 * MODEL_TOLERANCE)
+    # DMDc: a linear discrete map (a poor Lorenz model); its steady states are the fixed
+    # points of the map, x = A x + B u
+    dmdc = DMDc().fit(data.X_train, data.U_train, data.t_train)
+    linear = admissible_steady_state(dmdc, ref.OFF_ATTRACTOR_POINT, -50.0, 50.0)
+    assert linear.feasible
+    dynamics = dmdc.dynamics()
+    z = dmdc.encode(linear.state)
+    step = dynamics.rhs(z[None], linear.input[None])[0]
+    np.testing.assert_allclose(dynamics.output(step), linear.state, atol=1e-6)
+
+
+def test_two_inputs_and_unbounded_inputs():
+    # ẋ = −x + u (two states, two inputs): the steady states are x = u, the input box
+    dynamics = PolynomialDynamics(
+        exponents=np.eye(4, dtype=int), coefficients=np.vstack([-np.eye(2), np.eye(2)]),
+        input_scale=np.ones(2), input_offset=np.zeros(2), output_matrix=np.eye(2),
+        output_offset=np.zeros(2))
+    boxed = admissible_steady_state(dynamics, [3.0, -0.5], [-1.0, -1.0], [1.0, 1.0])
+    np.testing.assert_allclose(boxed.state, [1.0, -0.5], atol=1e-7)
+    assert boxed.message.endswith("u = (1, -0.5)")
+    free = admissible_steady_state(dynamics, [3.0, -0.5], -np.inf, np.inf)
+    assert free.distance == pytest.approx(0.0, abs=1e-7)
+    none = admissible_steady_state(dynamics, [3.0, -0.5], [2.0, -1.0], [3.0, 1.0])
+    assert none.feasible  # x = u = (2, -0.5)
+    assert bounds_text(np.array([2.0, -1.0]), np.array([3.0, 1.0])) == \
+        "2 ≤ u1 ≤ 3, |u2| ≤ 1"
