@@ -9,6 +9,7 @@
 * `lobe_switches` — sign changes of one feature with a hysteresis band, and `community_switches` —
   changes of the community of the assigned cluster;
 * `residence_times` — fraction of time per cluster and mean visit duration;
+  `residence_after_entry` — the fraction in one cluster from its first entry on;
 * `dominant_frequency` — the spectral peak of one feature (frequency shift).
 """
 
@@ -190,3 +191,21 @@ def residence_times(labels: np.ndarray, n_clusters: int, dt: float) -> Residence
     return ResidenceTimes(analysis.residence_times(labels, n_clusters),
                           analysis.mean_visit_durations(labels, n_clusters, dt),
                           analysis.visit_counts(labels, n_clusters))
+
+
+def residence_after_entry(labels: np.ndarray, cluster: int) -> float:
+    """Fraction of the samples from the first one assigned to ``cluster`` on that are
+    assigned to it (0 when it is never entered): the residence in a target cluster once
+    reached, the paper's measure of cluster control.
+
+    Args:
+        labels: (T,) the cluster of each sample.
+        cluster: the target cluster.
+
+    Returns:
+        The fraction, in [0, 1].
+    """
+    inside = np.asarray(labels, dtype=int) == int(cluster)
+    if not inside.any():
+        return 0.0
+    return float(inside[int(np.argmax(inside)):].mean())

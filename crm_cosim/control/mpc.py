@@ -24,14 +24,13 @@ of a [`PolynomialDynamics`][crm_cosim.model.dynamics.PolynomialDynamics] (the CR
 
   with ``x = C z + d`` the features in original units (the model's affine read-out),
   ``T_k`` the target trajectory, ``u_{-1}`` the input applied before this solve and
-  ``u_ref`` the input reference (zero unless given: the steady input of an admissible
-  target, see `crm_cosim.control.steady_state`);
+  ``u_ref`` the input reference (a held target's steady input, else 0);
   with ``feature_scaling="minmax"`` the tracking error is measured in min–max-normalised
   features, as the authors' MATLAB objective does: each feature's error is divided by its
   range (max − min) over the model's training data, i.e. the weight on the original units
   is ``S⁻¹ Q S⁻¹`` with ``S = diag(range)`` (`feature_weight`);
-* parameters (current latent state, target trajectory, input reference, previous input) are
-  NLP parameters,
+* parameters (latent state, target trajectory, ``u_ref``, previous input) are NLP
+  parameters,
   so the solver is built once and every solve is warm-started from the previous plan
   shifted by one sample;
 * the prediction runs in the exact reduced coordinates the library and the read-out depend on (see

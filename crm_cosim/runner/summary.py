@@ -1,4 +1,8 @@
-"""The run summary from arrays (the same for a live run and a replayed log) and its table."""
+"""The run summary from arrays (the same for a live run and a replayed log) and its table.
+
+Why this module is long: each figure of the summary and the row that prints it are read
+and changed together (a new figure is a key here and a row below).
+"""
 
 from __future__ import annotations
 
@@ -256,11 +260,9 @@ def _residence_after_entry(labels: np.ndarray, targets: Sequence[Any],
     clusters = {tg.get("cluster") for tg in targets if isinstance(tg, dict)}
     if len(clusters) != 1 or None in clusters:
         return {}
-    cluster = clusters.pop()
-    inside = np.asarray(labels, dtype=int)[active] == int(cluster)
-    entered = int(np.argmax(inside)) if inside.any() else None
-    return {"target_cluster": int(cluster),
-            "residence_after_entry": 0.0 if entered is None else float(inside[entered:].mean())}
+    cluster = int(clusters.pop())
+    return {"target_cluster": cluster, "residence_after_entry":
+            control_metrics.residence_after_entry(np.asarray(labels)[active], cluster)}
 
 
 def _describe_target(target: Any) -> str:
