@@ -53,9 +53,10 @@ INPUT_GRID = 21
 
 @dataclass(frozen=True)
 class SteadyStateVerdict:
-    """Whether a target can be held by the model, and where the nearest state it can hold is.
+    """Whether a target can be held by the model, and where the nearest state it can hold is
+    (what `admissible_steady_state` returns).
 
-    Attributes:
+    Args:
         feasible: whether the model has a steady state within the input bounds (inside
             the cluster's cell for a cluster target).
         requested: (n_features,) the requested point (a cluster target: its centroid).
