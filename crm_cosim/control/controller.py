@@ -126,8 +126,10 @@ class MPCController:
         try:
             verdict = admissible_steady_state(self.model, target.requested, self.mpc.u_min,
                                               self.mpc.u_max, cluster=target.cluster)
-        except ControllerError as error:
-            self.verdict_line = (f"{subject}: no feasibility verdict ({error.one_line()}); "
+        except Exception as error:  # noqa: BLE001 - advisory: a failure never stops a run
+            reason = error.one_line() if isinstance(error, ControllerError) \
+                else f"{type(error).__name__}: {' '.join(str(error).split())[:120]}"
+            self.verdict_line = (f"{subject}: no feasibility verdict ({reason}); "
                                  f"the controller tracks {what} as requested")
             return
         self.verdict = verdict

@@ -186,3 +186,20 @@ def test_summary_measures_residence_after_first_entry():
         t, X, np.zeros(10), {**mpc, "target": tour}, labels=labels, n_clusters=3)
     text = format_summary(RunSummary("s", "completed", controllers={"controller": figures}))
     assert "residence in cluster 2 after entry" in text
+
+
+def test_a_model_without_a_verdict_is_tracked_as_requested():
+    class Broken(IdentityModel):  # any failure of the verdict is told, never raised
+        def encode(self, X):
+            raise ValueError("no encoding here")
+
+    controller = MPCController(Broken(lorenz_dynamics()), PointTarget(ref.FIXED_POINT))
+    assert controller.verdict is None
+    assert controller.verdict_line == (
+        "point target: no feasibility verdict (ValueError: no encoding here); the controller "
+        "tracks the point as requested")
+    np.testing.assert_array_equal(controller.target.reference(), ref.FIXED_POINT)
+    context = CollectingContext()
+    controller.start(0.0, context)
+    assert context.events[-1][0] == "warning"
+    assert context.events[-1][2]["verdict"]["line"] == controller.verdict_line
