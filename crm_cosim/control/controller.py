@@ -23,8 +23,18 @@ import numpy as np
 from crm_cosim.control.clusters import ClusterMap
 from crm_cosim.control.mpc import ClusterMPC, MPCResult
 from crm_cosim.control.settings import MPCSettings
-from crm_cosim.control.steady_state import SteadyStateVerdict, admissible_steady_state
-from crm_cosim.control.targets import FixedTarget, TargetError, TargetSettings
+from crm_cosim.control.steady_state import (
+    SteadyStateVerdict,
+    admissible_steady_state,
+    bounds_text,
+)
+from crm_cosim.control.targets import (
+    FixedTarget,
+    TargetError,
+    TargetSettings,
+    TourTarget,
+    TriggeredTarget,
+)
 from crm_cosim.errors import ControllerError
 from crm_cosim.model.base import is_cluster_model
 from crm_cosim.model.dynamics import ControlModel
@@ -70,6 +80,9 @@ class MPCController:
             [`SteadyStateVerdict`][crm_cosim.control.steady_state.SteadyStateVerdict] (``None``
             for the targets that visit several clusters, and for a model whose steady states
             cannot be computed).
+        cluster_verdicts: the verdict of each cluster a tour (hopping, lobe) or a flipper
+            target steers to, by cluster (empty for the others); these targets are tracked
+            as requested, the verdicts are told.
         verdict_line: the verdict and what the controller does with it, in one line
             (``None`` when there is no verdict to tell).
         hold: the target's ``hold`` mode (``"requested"`` for the kinds without one).
@@ -109,6 +122,7 @@ class MPCController:
         self.topic = topic
         self.hold = str(getattr(target, "hold", "requested"))
         self.verdict: SteadyStateVerdict | None = None
+        self.cluster_verdicts: dict[int, SteadyStateVerdict] = {}
         self.verdict_line: str | None = None
         self._judge_target()
         self._context: RunContext | _NoContext = _NoContext()
@@ -119,8 +133,11 @@ class MPCController:
         """The feasibility verdict of a fixed target (point, cluster, feature goal) and, with
         ``hold = "admissible"`` and an admissible state, the target held there."""
         target = self.target
+        if isinstance(target, TourTarget | TriggeredTarget):
+            self._judge_clusters(target)
+            return
         if not isinstance(target, FixedTarget):
-            return  # tours and triggered targets: not judged yet
+            return  # a target of one's own: nothing to judge
         subject = "point target" if target.cluster is None else f"cluster {target.cluster}"
         what = "the point" if target.cluster is None else "its centroid"
         try:
@@ -143,11 +160,52 @@ class MPCController:
             target.admit(verdict.state, verdict.input, hold=self.hold == "admissible")
         self.verdict_line = f"{verdict.message}; {then}"
 
+    def _judge_clusters(self, target: TourTarget | TriggeredTarget) -> None:
+        """The verdict of each cluster a tour or a flipper target steers to, in one line
+        (the target is tracked as requested: its centroids)."""
+        if isinstance(target, TourTarget):
+            clusters = list(dict.fromkeys(target.sequence))
+            subject = f"{type(target.settings).__name__.removesuffix('Target').lower()} " \
+                f"tour {'-'.join(str(k) for k in target.sequence)}"
+        else:
+            clusters = [target.target_cluster]
+            subject = f"flipper target cluster {target.target_cluster}"
+        centroids = target.clusters.centroids
+        try:
+            for k in clusters:
+                self.cluster_verdicts[k] = admissible_steady_state(
+                    self.model, centroids[k], self.mpc.u_min, self.mpc.u_max, cluster=k)
+        except Exception as error:  # noqa: BLE001 - advisory: a failure never stops a run
+            self.cluster_verdicts = {}
+            reason = error.one_line() if isinstance(error, ControllerError) \
+                else f"{type(error).__name__}: {' '.join(str(error).split())[:120]}"
+            self.verdict_line = f"{subject}: no feasibility verdict ({reason})"
+            return
+        held = [f"{k} ({v.distance:.3g} from its centroid)"
+                for k, v in self.cluster_verdicts.items() if v.feasible]
+        none = [str(k) for k, v in self.cluster_verdicts.items() if not v.feasible]
+        parts = []
+        if held:
+            parts.append("a steady state of the model inside the cell of " + ", ".join(held))
+        if none:
+            parts.append("none inside the cell of " + ", ".join(none))
+        within = bounds_text(self.mpc.u_min, self.mpc.u_max,
+                             list(getattr(self.model, "input_names_", ()) or ()))
+        what = "the centroids" if isinstance(target, TourTarget) else "its centroid"
+        self.verdict_line = (f"{subject}: {'; '.join(parts)} within {within}; the controller "
+                             f"tracks {what} as requested")
+
     def verdict_record(self) -> dict[str, Any] | None:
-        """The verdict as the summary and the event carry it: its record, the ``line`` and
-        the ``hold`` mode (``None`` without a verdict line)."""
+        """The verdict as the summary and the event carry it: its record (a tour's: one per
+        cluster under ``clusters``), the ``line`` and the ``hold`` mode (``None`` without a
+        verdict line)."""
         if self.verdict_line is None:
             return None
+        if self.cluster_verdicts:
+            return {"feasible": all(v.feasible for v in self.cluster_verdicts.values()),
+                    "clusters": {str(k): v.to_record()
+                                 for k, v in self.cluster_verdicts.items()},
+                    "line": self.verdict_line, "hold": self.hold}
         record = {} if self.verdict is None else self.verdict.to_record()
         return {**record, "line": self.verdict_line, "hold": self.hold}
 
@@ -176,7 +234,9 @@ class MPCController:
                                               "qp_solver", "jit", "jit_active")})
         verdict = self.verdict_record()
         if verdict is not None:
-            level = "info" if verdict.get("feasible") else "warning"
+            # a warning when a target that is held as told has nothing to hold; a tour's
+            # clusters are tracked as requested, told as info
+            level = "info" if verdict.get("feasible") or self.cluster_verdicts else "warning"
             self._context.emit_event(level, verdict["line"], kind="target_verdict",
                                      verdict=verdict)
 

@@ -134,10 +134,29 @@ def test_cluster_verdicts_of_the_crm(reference_crm):
     assert context.events[-1][2]["verdict"]["feasible"] is False
 
 
-def test_targets_that_visit_several_clusters_have_no_verdict_yet(reference_crm):
-    controller = MPCController(reference_crm, make_target("hopping", clusters=[1, 3]))
-    assert controller.verdict is None and controller.verdict_line is None
-    assert controller.verdict_record() is None
+def test_tours_tell_the_verdict_of_each_cluster_and_track_the_centroids(reference_crm):
+    controller = MPCController(reference_crm, make_target("hopping", clusters=[1, 3, 1]))
+    assert controller.verdict is None
+    assert sorted(controller.cluster_verdicts) == [1, 3]
+    assert controller.verdict_line == (
+        "hopping tour 1-3-1: a steady state of the model inside the cell of 3 (10 from its "
+        "centroid); none inside the cell of 1 within |u| ≤ 50; the controller tracks the "
+        "centroids as requested")
+    np.testing.assert_array_equal(controller.target.reference(), reference_crm.centroids_[1])
+    assert controller.target.input_reference() is None
+    record = controller.verdict_record()
+    assert record["feasible"] is False and record["clusters"]["3"]["feasible"] is True
+    json.dumps(record)
+    context = CollectingContext()
+    controller.start(0.0, context)
+    level, message, details = context.events[-1]
+    assert (level, message, details["kind"]) == ("info", controller.verdict_line,
+                                                 "target_verdict")
+    flipper = MPCController(reference_crm, make_target(
+        "flipper", flipper=6, then={"kind": "cluster", "cluster": 3}))
+    assert list(flipper.cluster_verdicts) == [3]
+    assert flipper.verdict_line.startswith("flipper target cluster 3: a steady state")
+    assert flipper.verdict_line.endswith("the controller tracks its centroid as requested")
 
 
 # ------------------------------------------------------------ the summary
