@@ -1,4 +1,8 @@
-"""The run summary from arrays (the same for a live run and a replayed log) and its table."""
+"""The run summary from arrays (the same for a live run and a replayed log) and its table.
+
+Why this module is long: each figure of the summary and the row that prints it are read
+and changed together (a new figure is a key here and a row below).
+"""
 
 from __future__ import annotations
 
@@ -148,10 +152,12 @@ def _lobe_feature(target: Any, features: Sequence[str]) -> int | None:
     return None
 
 
-def reference_trajectory(t: np.ndarray, mpc: dict[str, np.ndarray], n_features: int
-                         ) -> np.ndarray:
+def reference_trajectory(t: np.ndarray, mpc: dict[str, np.ndarray], n_features: int,
+                         key: str = "point") -> np.ndarray:
     """The target point in force at each time ``t`` (held between solves; NaN when the
-    controller was inactive or before its first solve)."""
+    controller was inactive or before its first solve); ``key`` names another point of the
+    records' target description: ``"requested"`` (the point or centroid as requested),
+    ``"admissible"`` (the model's nearest admissible steady state)."""
     reference = np.full((len(t), n_features), np.nan)
     if not mpc or "t" not in mpc or "target" not in mpc:
         return reference
@@ -161,7 +167,7 @@ def reference_trajectory(t: np.ndarray, mpc: dict[str, np.ndarray], n_features: 
         active = mpc.get("active")
         if active is not None and not bool(active[i]):
             continue
-        point = target.get("point") if isinstance(target, dict) else None
+        point = target.get(key) if isinstance(target, dict) else None
         if point is not None and len(point) == n_features:
             points[i] = np.asarray([np.nan if v is None else v for v in point], dtype=float)
     index = np.searchsorted(times, t + 1e-12, side="right") - 1
@@ -198,6 +204,7 @@ def control_summary(t: np.ndarray, X: np.ndarray, U: np.ndarray, mpc: dict[str, 
         # for targets that can be approached but not held (issue 4: off-attractor point)
         recent = active & (t >= t[active][-1] - 2.0 - 1e-9)
         figures["mean_distance_last_2s"] = float(distance[recent].mean())
+        figures.update(_distances_to(t, X, mpc, active))
     else:
         figures.update(J=math.nan, time_to_target=math.inf, time_to_stay=math.inf,
                        final_distance=math.nan, mean_distance_last_2s=math.nan)
@@ -214,6 +221,8 @@ def control_summary(t: np.ndarray, X: np.ndarray, U: np.ndarray, mpc: dict[str, 
     figures["effort"] = control_metrics.input_effort(U)
     if lobe_feature is not None:
         figures["lobe_switches"] = control_metrics.lobe_switches(X, feature=lobe_feature)
+    if labels is not None and n_clusters and active.any() and targets is not None:
+        figures.update(_residence_after_entry(labels, targets, active))
     if labels is not None and n_clusters:
         dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
         residence = control_metrics.residence_times(labels, n_clusters, dt)
@@ -224,21 +233,62 @@ def control_summary(t: np.ndarray, X: np.ndarray, U: np.ndarray, mpc: dict[str, 
     return figures
 
 
+def _distances_to(t: np.ndarray, X: np.ndarray, mpc: dict[str, np.ndarray],
+                  active: np.ndarray) -> dict[str, float]:
+    """The final and the last 2 s mean distance to the requested target and to the
+    admissible one, when the records name them (a target with a feasibility verdict):
+    ``final_distance_requested``, ``mean_distance_last_2s_admissible``, ..."""
+    out = {}
+    for key in ("requested", "admissible"):
+        point = reference_trajectory(t, mpc, X.shape[1], key)
+        known = active & np.all(np.isfinite(point), axis=1)
+        if not known.any():
+            continue
+        distance = control_metrics.distance_to(X, point)
+        recent = known & (t >= t[known][-1] - 2.0 - 1e-9)
+        out[f"final_distance_{key}"] = float(distance[known][-1])
+        out[f"mean_distance_last_2s_{key}"] = float(distance[recent].mean())
+    return out
+
+
+def _residence_after_entry(labels: np.ndarray, targets: Sequence[Any],
+                           active: np.ndarray) -> dict[str, Any]:
+    """For a target of one cluster throughout (not a tour): that cluster
+    (``target_cluster``) and the fraction of the active samples from the first one in it on
+    that are in it (``residence_after_entry``, 0 when it is never entered), the paper's
+    measure of cluster control."""
+    clusters = {tg.get("cluster") for tg in targets if isinstance(tg, dict)}
+    if len(clusters) != 1 or None in clusters:
+        return {}
+    cluster = int(clusters.pop())
+    return {"target_cluster": cluster, "residence_after_entry":
+            control_metrics.residence_after_entry(np.asarray(labels)[active], cluster)}
+
+
 def _describe_target(target: Any) -> str:
     if not isinstance(target, dict):
         return str(target)
     kind = str(target.get("kind", "target")).replace("Target", "").lower() or "target"
+    held = ""  # an admissible steady state tracked instead of the requested point
+    requested = target.get("requested")
+    if target.get("admissible") is not None and target.get("point") == target["admissible"] \
+            and _point_text(target["admissible"]) != _point_text(requested or []):
+        held = f", held at {_point_text(target['admissible'])}"
     if "cluster" in target and target["cluster"] is not None:
         text = f"{kind} → cluster {target['cluster']}"
         if target.get("sequence"):
             text += f" (tour {'-'.join(str(c) for c in target['sequence'])})"
         if target.get("flipper_cluster") is not None:
             text += f" via flipper {target['flipper_cluster']}"
-        return text
-    point = target.get("point")
+        return text + held
+    point = target.get("requested") or target.get("point")
     if point:
-        return f"{kind} ({', '.join(f'{v:.3g}' for v in point if v is not None)})"
+        return f"{kind} {_point_text(point)}{held}"
     return kind
+
+
+def _point_text(point: Sequence[Any]) -> str:
+    return f"({', '.join(f'{v:.3g}' for v in point if v is not None)})"
 
 
 def solver_summary(mpc: dict[str, np.ndarray]) -> dict[str, Any]:
@@ -408,6 +458,9 @@ def format_summary(summary: RunSummary, include_wall_time: bool = True) -> str:
             rows.append((label, "log cut in this phase", "summarised up to t = "
                          f"{_fmt(control['cut_at'], unit)}"))
         rows.append((label, "target", str(control.get("target", "—"))))
+        verdict = control.get("verdict")
+        if isinstance(verdict, dict) and verdict.get("line"):
+            rows.append((label, "feasibility verdict", str(verdict["line"])))
         rows.append((label, "time to target", _fmt(control.get("time_to_target"), unit)))
         if "time_to_stay" in control:
             radius = float(control.get("reach_radius", 1.0))
@@ -419,10 +472,19 @@ def format_summary(summary: RunSummary, include_wall_time: bool = True) -> str:
         if "mean_distance_last_2s" in control:
             rows.append((label, f"mean distance, last 2{unit}",
                          _fmt(control.get("mean_distance_last_2s"))))
+        for which in ("requested", "admissible"):  # a target with a feasibility verdict
+            if f"final_distance_{which}" in control:
+                rows.append((label, f"distance to {which}",
+                             f"final {_fmt(control.get(f'final_distance_{which}'))}, mean "
+                             f"last 2{unit} "
+                             f"{_fmt(control.get(f'mean_distance_last_2s_{which}'))}"))
         rows.append((label, "Kaiser's J", _fmt(control.get("J"))))
         rows.append((label, "effort Σu²", _fmt(control.get("effort"))))
         if "lobe_switches" in control:
             rows.append((label, "lobe switches", _fmt(control["lobe_switches"])))
+        if control.get("residence_after_entry") is not None:
+            rows.append((label, f"residence in cluster {control.get('target_cluster')} "
+                         "after entry", _fmt(control["residence_after_entry"], digits=3)))
         if control.get("residence") is not None:
             rows.append((label, "residence (fraction per cluster)",
                          " ".join(f"{v:.2f}" for v in control["residence"])))
@@ -436,6 +498,9 @@ def format_summary(summary: RunSummary, include_wall_time: bool = True) -> str:
             if "lobe_switches" in unforced:
                 rows.append((label, "unforced: lobe switches",
                              _fmt(unforced["lobe_switches"])))
+            if unforced.get("residence_after_entry") is not None:
+                rows.append((label, "unforced: residence after entry",
+                             _fmt(unforced["residence_after_entry"], digits=3)))
             if unforced.get("residence") is not None:
                 rows.append((label, "unforced: residence (fraction per cluster)",
                              " ".join(f"{v:.2f}" for v in unforced["residence"])))
