@@ -44,8 +44,8 @@ from crm_cosim.runner.build import (
 from crm_cosim.runner.data import (
     ModelColumns,
     RunData,
-    resolve,
 )
+from crm_cosim.runner.excited import connected_inputs, float_inputs
 from crm_cosim.runner.fitting import cluster_analysis, evaluate_model, fit_model, k_selection_curve
 from crm_cosim.runner.model_log import model_record
 from crm_cosim.runner.observers import (
@@ -209,7 +209,7 @@ def _run_scenario(scenario: Scenario, log_path: str | Path | None, record: bool,
                 print(f"crm-cosim: warning: {notice}", file=sys.stderr)
         run.plant_io = {plant.name: (list(plant.input_names), list(plant.output_names))
                         for plant in plants}
-        run.excitable = {plant.name: _float_inputs(plant) for plant in plants}
+        run.excitable = {plant.name: float_inputs(plant) for plant in plants}
         orchestrator = Orchestrator(plants, scenario.step_size,
                                     connections=[tuple(c) for c in scenario.connections],
                                     observers=observers)
@@ -339,38 +339,11 @@ def mpc_columns(run: _Run) -> dict[str, dict[str, np.ndarray]]:
     return out
 
 
-def _float_inputs(plant: Any) -> set[str]:
-    """The names of ``plant``'s floating-point inputs: what an excitation drives when a
-    phase names none (an Integer, Boolean or Enumeration input keeps its start value)."""
-    fields = plant.info().fields("inputs")
-    names, start = list(plant.input_names), 0
-    floats = set()
-    for variable in fields:
-        if variable.number == "float":
-            floats.update(names[start:start + variable.size])
-        start += variable.size
-    return floats
-
-
-def _connected_inputs(scenario: Scenario, plant_io: dict[str, tuple[list[str], list[str]]]
-                      ) -> set[str]:
-    """``plant.input`` of every numeric input a connection drives (not excited by
-    default; a String or Binary input is not among ``plant_io``'s, nor excited)."""
-    driven = set()
-    for _, destination in scenario.connections:
-        try:
-            plant, column = resolve(destination, plant_io, 0)
-        except ScenarioError:  # a String or Binary input (the scenario checks found it)
-            continue
-        driven.add(f"{plant}.{plant_io[plant][0][column]}")
-    return driven
-
-
 def _phase_controller(run: _Run, phase: PhaseSpec, index: int) -> Any:
     scenario = run.scenario
     if phase.excitation is not None:
         signal_ = build_signal(phase.excitation, scenario.seeds.excitation)
-        driven = _connected_inputs(scenario, run.plant_io)
+        driven = connected_inputs(scenario, run.plant_io)
         inputs = phase.inputs or [f"{p}.{u}" for p, (ins, _) in run.plant_io.items()
                                   for u in ins if f"{p}.{u}" not in driven
                                   and u in run.excitable.get(p, ins)]
