@@ -337,7 +337,11 @@ def test_on_end_reaches_every_observer_even_if_one_fails(lorenz_fmi2, recorder):
 
 
 def test_plant_initialisation_failure_still_ends_observers(lorenz_fmi2, recorder):
-    plant = open_fmu_plant(lorenz_fmi2, "lorenz", parameters={"rk4_step": -1.0})
+    plant = open_fmu_plant(lorenz_fmi2, "lorenz", parameters={"rk4_step": 1e-3})
+    # a value the FMU refuses at initialisation (the plant refuses it before, as outside
+    # the model description's min; the FMU's own refusal is what is tested here)
+    setter, reference, _ = plant._start_values["rk4_step"]
+    plant._start_values["rk4_step"] = (setter, reference, -1.0)
     with pytest.raises(PlantError, match=r"plant 'lorenz': fmi2SetReal \(setting 'rk4_step'\) "
                                          r"returned error at t=0: .*rk4_step must be > 0"):
         with Orchestrator([plant], DT, observers=[recorder]) as orchestrator:
