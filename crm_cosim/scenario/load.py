@@ -9,6 +9,7 @@ import re
 import tomllib
 import typing
 import warnings
+import zipfile
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
@@ -290,11 +291,12 @@ def load_scenario(path: str | Path, overrides: Sequence[str] = (),
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ScenarioError(f"{file}: scenario file not found") from None
-    except UnicodeDecodeError:
-        what = "an FMU" if path.suffix.lower() == ".fmu" else "a binary file"
-        raise ScenarioError(f"{file}: not a scenario file (a TOML text) but {what}; a "
-                            "scenario names its FMUs under [[plants]] (crm-cosim fmu info "
-                            "shows an FMU's variables)") from None
+    except UnicodeDecodeError as error:
+        if path.suffix.lower() == ".fmu" or zipfile.is_zipfile(path):
+            raise ScenarioError(f"{file}: not a scenario file (a TOML text) but an FMU; a "
+                                "scenario names its FMUs under [[plants]] (crm-cosim fmu "
+                                "info shows an FMU's variables)") from None
+        raise ScenarioError(f"{file}: cannot read scenario file: {error}") from None
     except OSError as error:
         raise ScenarioError(f"{file}: cannot read scenario file: {error}") from None
     try:
