@@ -9,34 +9,12 @@ version and kind).
 
 from __future__ import annotations
 
-import shutil
-import tempfile
-import zipfile
 from pathlib import Path
 
-import fmpy
-
-from crm_cosim.builtin.registry import compile_shared_library, fmi_headers_dir
-
-DATA = Path(__file__).parent / "data"
+from tests.cosim.c_fmus import build_c_fmu
 
 
 def build_stair_fmu(folder: Path, version: str) -> Path:
     """Compile the stair FMU of FMI ``version`` (``"2.0"`` or ``"3.0"``) and pack it into
     ``folder / "stair<2|3>.fmu"``; returns that path."""
-    major = version[0]
-    name = f"stair{major}"
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    fmu = folder / f"{name}.fmu"
-    with tempfile.TemporaryDirectory(prefix="crm-cosim-stair-") as work:
-        stage = Path(work)
-        platform = fmpy.platform if major == "2" else fmpy.platform_tuple
-        library = stage / "binaries" / platform / f"{name}{fmpy.sharedLibraryExtension}"
-        compile_shared_library(name, [DATA / f"{name}.c"], [fmi_headers_dir(), DATA], library)
-        shutil.copy(DATA / f"{name}.xml", stage / "modelDescription.xml")
-        with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as archive:
-            for path in sorted(stage.rglob("*")):
-                if path.is_file():
-                    archive.write(path, path.relative_to(stage).as_posix())
-    return fmu
+    return build_c_fmu(folder, f"stair{version[0]}")
