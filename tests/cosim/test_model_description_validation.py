@@ -12,7 +12,8 @@ import pytest
 from crm_cosim.cosim import open_fmu_plant
 from crm_cosim.cosim.fmi import read_fmu
 from crm_cosim.errors import FMUError
-from tests.cosim.stair import DATA, build_stair_fmu
+from tests.cosim.c_fmus import DATA
+from tests.cosim.stair import build_stair_fmu
 
 #: (FMI version, what is broken, the change to the description, what the line says)
 BROKEN = {

@@ -8,7 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.cosim.stair import DATA, build_stair_fmu
+from tests.cosim.c_fmus import DATA
+from tests.cosim.stair import build_stair_fmu
 from tests.e2e.conftest import FIXED_POINT, SHORT, cli, one_error_line, sets
 
 _LINE = ("invalid modelDescription.xml: line 5: Element 'fmiModelDescription': The "
