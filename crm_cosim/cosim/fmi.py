@@ -29,8 +29,8 @@ import numpy as np
 
 from crm_cosim.errors import FMUError
 
-#: floating-point types a plant can exchange (FMI 2.0 / FMI 3.0)
-REAL_TYPES = {"2": ("Real",), "3": ("Float64",)}
+#: the floating-point types (FMI 2.0 and 3.0): what an excitation drives by default
+FLOAT_TYPES = ("Real", "Float64", "Float32")
 
 #: every type a plant can exchange: the numbers (FMI 2.0 / FMI 3.0); Boolean and
 #: Enumeration values are numbers in a plant's arrays (see `.fmi_values`)

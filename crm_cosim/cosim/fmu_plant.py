@@ -128,6 +128,7 @@ class FMUPlant(Plant):
         self.text_inputs[:] = checked.text_input_starts()
         self.text_outputs = self._text_output_layout.values
         self._texts_written: list[Any] | None = None
+        self._has_text_inputs = bool(self._text_input_layout.entries)
         self._n_in, self._n_out = len(self.inputs), len(self.outputs)
         self._unzip_dir: str | None = None
         #: where [`initialize`][crm_cosim.cosim.fmu_plant.FMUPlant.initialize] extracts the FMU
@@ -201,12 +202,16 @@ class FMUPlant(Plant):
     def _read_outputs(self, t: float) -> None:
         if self._n_out:
             self.binding.read_all(self._output_layout, t)
+        self._read_texts(t)
+
+    def _read_texts(self, t: float) -> None:
+        """Fill `text_outputs` from the FMU (when it has String or Binary outputs)."""
         if self._text_output_layout.entries:
             self.binding.read_texts(self._text_output_layout, t)
 
     def _texts_changed(self) -> bool:
         """Whether `text_inputs` changed since they were last written."""
-        return bool(self._text_input_layout.entries) and self.text_inputs != self._texts_written
+        return self._has_text_inputs and self.text_inputs != self._texts_written
 
     def _write_texts(self, t: float) -> None:
         """Set the String and Binary inputs (when they changed since the last time)."""
@@ -295,9 +300,6 @@ class CoSimulationPlant(FMUPlant):
             read(t + h)
         return step_with_texts
 
-    def _read_texts(self, t: float) -> None:
-        if self._text_output_layout.entries:
-            self.binding.read_texts(self._text_output_layout, t)
 
     def step(self, t: float, h: float) -> None:
         """One communication step (this method only runs before

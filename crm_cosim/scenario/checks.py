@@ -435,7 +435,7 @@ def check_plant_variables(scenario: Scenario) -> dict[str, PlantFileInfo]:
             driven.add(end)
     def is_float(plant: str, column: str) -> bool:  # what an excitation drives by default
         types = info[plant].types
-        return not types or types.get(column.split("[")[0]) in ("Real", "Float64", "Float32")
+        return not types or types.get(column.split("[")[0]) in fmi.FLOAT_TYPES
 
     free_inputs = [(p, column) for p, (ins, _) in io_names.items()
                    for column in range(len(ins))
